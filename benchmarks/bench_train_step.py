@@ -1,41 +1,67 @@
-"""Training step of the paper-size SPAFormer: packed valid parts vs the same model on padded parts.
+"""Training step of the paper-size SPAFormer: packed valid parts vs padded parts, bf16 and torch.compile.
 
 One step = forward + matching + loss + backward + Adam, on a batch whose part counts are drawn from
-a dataset's distribution (default: the synthetic quickstart set). "padded" runs the PointNet on
-``max_parts`` parts per shape, padding included (as the published code does) and drops the padded
-features afterwards; everything else is identical. Prints a table and writes JSON (machine,
-versions, threads, load, medians) to ``benchmarks/results/train_step.json``.
+the synthetic quickstart distribution (or ``--data DIR``'s). Variants, all from the same initial
+weights on the same batches:
 
-    python benchmarks/bench_train_step.py                      # d_model 256 and 512, batch 16
-    python benchmarks/bench_train_step.py --batch 16 128 --repeats 5
+- ``packed``: float32, eager, the PointNet on the real parts only (the model as shipped);
+- ``padded``: the PointNet on ``max_parts`` parts per shape, padding included (as the published
+  code does), the padded features dropped afterwards; otherwise identical;
+- ``bf16``: ``packed`` under CPU (or CUDA) autocast to bfloat16 (the loss stays float32);
+- ``compile``: ``packed`` with the PointNet compiled by ``torch.compile(dynamic=True)`` (it is
+  ~95 % of the compute; the rest of the model has data-dependent shapes); its first steps compile;
+- ``compile+bf16``: both.
+
+Accuracy check, relative to ``packed``: the gradient norm of the first step (same weights, same
+batch; the first loss itself is the same for all, since the pose head starts at the identity) and
+the loss at the last step that every variant ran (after the same updates, on the same batch).
+Prints a table and writes JSON (machine, versions, threads, load, CPU time, medians) to
+``benchmarks/results/train_step.json``.
+
+    python benchmarks/bench_train_step.py                       # d_model 256 and 512, batch 16
+    python benchmarks/bench_train_step.py --batch 16 128 --variants packed bf16   # batch 128: slow on CPU
+    python benchmarks/bench_train_step.py --quick               # a smoke run (tiny sizes)
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import statistics
+import contextlib
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+from benchlib import RunRecord, default_out, make_model, part_counts, print_table, random_batch, set_threads, sync
 from torch import nn
 
-from spaformer.data.batch import AssemblyBatch
-from spaformer.data.store import open_dataset
-from spaformer.engine.config import load_config
-from spaformer.models import build_model
 from spaformer.scoring.losses import assembly_loss
 
-RESULTS = Path(__file__).resolve().parent / "results" / "train_step.json"
+MATCH_POINTS = 100  # the paper config's matching subset
+
+
+@dataclass(frozen=True)
+class Variant:
+    padded: bool = False
+    bf16: bool = False
+    compile: bool = False
+
+
+VARIANTS: dict[str, Variant] = {
+    "packed": Variant(),
+    "padded": Variant(padded=True),
+    "bf16": Variant(bf16=True),
+    "compile": Variant(compile=True),
+    "compile+bf16": Variant(bf16=True, compile=True),
+}
 
 
 class PaddedPointNet(nn.Module):
-    """Runs a PointNet on every shape padded to ``max_parts`` parts, then keeps the real rows."""
+    """Runs a PointNet on every shape padded to ``max_parts`` parts, then keeps the real rows.
+    Set ``part_offsets`` (B+1,) before each call; (T, N, 3) -> (T, F)."""
 
     def __init__(self, encoder: nn.Module, max_parts: int):
         super().__init__()
@@ -50,96 +76,129 @@ class PaddedPointNet(nn.Module):
             chunks += [points[start:start + c], pad]
             keep += list(range(row, row + c))
             row += self.max_parts
-        return self.encoder(torch.cat(chunks))[torch.tensor(keep)]
+        return self.encoder(torch.cat(chunks))[torch.tensor(keep, device=points.device)]
 
 
-def random_batch(counts: list[int], n_points: int, gen: torch.Generator) -> AssemblyBatch:
-    t = sum(counts)
-    q = torch.randn(t, 4, generator=gen)
-    q = q / q.norm(dim=-1, keepdim=True)
-    q = torch.where(q[:, :1] < 0, -q, q)
-    return AssemblyBatch(
-        points=torch.randn(t, n_points, 3, generator=gen) * 0.3,
-        poses=torch.cat([torch.randn(t, 3, generator=gen) * 0.3, q], 1),
-        geo_ids=torch.cat([torch.arange(c) // 2 for c in counts]),
-        sym=torch.zeros(t, 3, dtype=torch.bool),
-        part_offsets=torch.tensor(np.concatenate([[0], np.cumsum(counts)]), dtype=torch.long),
-        contacts=torch.zeros(0, 5), contact_offsets=torch.zeros(len(counts) + 1, dtype=torch.long),
-        orders=torch.cat([torch.arange(c) for c in counts]), indices=torch.arange(len(counts)),
-        shape_ids=[f"s{i}" for i in range(len(counts))], categories=["Chair"] * len(counts),
-    )
+def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager:
+    return torch.autocast(device.type, dtype=torch.bfloat16) if enabled else contextlib.nullcontext()
 
 
-def time_steps(d_model: int, batch_size: int, n_points: int, counts_pool: np.ndarray, padded: bool,
-               repeats: int, seed: int) -> tuple[float, int]:
-    cfg = load_config("paper/base", [f"model.d_model={d_model}", f"model.ffn_dim={4 * d_model}"])
-    torch.manual_seed(seed)
-    model = build_model("spaformer", cfg.model_config())
+def grad_norm(model: nn.Module) -> float:
+    """The L2 norm of all parameter gradients together."""
+    return float(torch.sqrt(sum((p.grad.double() ** 2).sum() for p in model.parameters() if p.grad is not None)))
+
+
+def train_steps(size: str, batch_size: int, n_points: int, counts_pool: np.ndarray, variant: Variant,
+                repeats: int, seed: int = 0, device: str | torch.device = "cpu",
+                warmup: int = 1, counts: list[int] | None = None) -> dict[str, Any]:
+    """Time ``repeats`` training steps of a fresh model of ``size`` after ``warmup`` untimed ones.
+
+    Batches (CPU-generated from ``seed``, then moved to ``device``) and initial weights depend on
+    ``seed`` only, so every variant and device sees the same inputs. Returns medians (wall, CPU),
+    the first (warm-up) step's time, every step's loss and the first step's gradient norm.
+    counts: every batch's part counts (then ``counts_pool`` and ``batch_size`` are unused).
+    """
+    dev = torch.device(device)
+    model = make_model(size, seed).to(dev)
     params = sum(p.numel() for p in model.parameters())
     wrapper = None
-    if padded:
-        wrapper = PaddedPointNet(model.tokenizer.encoder, cfg.model_config().max_parts)
+    if variant.padded:
+        wrapper = PaddedPointNet(model.tokenizer.encoder, model.cfg.max_parts)
         model.tokenizer.encoder = wrapper
+    if variant.compile:
+        model.tokenizer.encoder = torch.compile(model.tokenizer.encoder, dynamic=True)
     opt = torch.optim.Adam(model.parameters(), lr=1.5e-4)
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
-    times = []
-    for step in range(repeats + 1):  # the first step warms up and is not counted
-        batch = random_batch(rng.choice(counts_pool, batch_size).tolist(), n_points, gen)
+    walls, cpus, losses, first_grad, first_step = [], [], [], None, None
+    for step in range(warmup + repeats):
+        sizes = counts if counts is not None else rng.choice(counts_pool, batch_size).tolist()
+        batch = random_batch(sizes, n_points, gen).to(dev)
         if wrapper is not None:
             wrapper.part_offsets = batch.part_offsets
-        t0 = time.perf_counter()
-        loss = assembly_loss(model(batch), batch, match_points=100)["total"]
+        sync(dev)
+        c0, t0 = time.process_time(), time.perf_counter()
+        with autocast(dev, variant.bf16):
+            pred = model(batch)
+        loss = assembly_loss(pred.float(), batch, match_points=MATCH_POINTS)["total"]
         opt.zero_grad()
         loss.backward()
+        if first_grad is None:
+            first_grad = grad_norm(model)
         opt.step()
-        if step:
-            times.append(time.perf_counter() - t0)
-    return statistics.median(times), params
+        sync(dev)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        losses.append(float(loss.detach()))
+        if step == 0:
+            first_step = wall
+        if step >= warmup:
+            walls.append(wall)
+            cpus.append(cpu)
+    return {"params": params, "median_s": float(np.median(walls)), "cpu_median_s": float(np.median(cpus)),
+            "first_step_s": first_step, "losses": losses, "first_grad_norm": first_grad}
+
+
+def rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-12)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--d-model", type=int, nargs="+", default=[256, 512])
+    parser.add_argument("--sizes", nargs="+", default=["paper-d256", "paper-d512"],
+                        help="model sizes (benchlib.MODEL_SIZES)")
     parser.add_argument("--batch", type=int, nargs="+", default=[16])
     parser.add_argument("--points", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--variants", nargs="+", default=["packed", "padded", "bf16", "compile"],
+                        choices=list(VARIANTS))
     parser.add_argument("--threads", type=int, default=None)
-    parser.add_argument("--data", default="data/synthetic-quickstart", help="dataset whose part counts are used")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--data", default=None, help="dataset whose part counts are used "
+                        "(default: the synthetic quickstart distribution)")
+    parser.add_argument("--quick", action="store_true", help="smoke run: quickstart model, batch 2, 32 points")
+    parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    counts_pool = open_dataset(args.data).part_counts
-    load_before = os.getloadavg()
+    if args.quick:
+        args.sizes, args.batch, args.points, args.repeats = ["quickstart"], [2], 32, 1
+    set_threads(args.threads)
+    if "packed" not in args.variants:
+        args.variants = ["packed", *args.variants]  # the reference of the speed-ups and loss checks
+    record = RunRecord("SPAFormer training step (forward + matching + loss + backward + Adam), CPU",
+                       "bench_train_step.py", argv)
+    pool = part_counts(args.data)
     rows = []
-    for d in args.d_model:
+    for size in args.sizes:
         for b in args.batch:
-            packed, params = time_steps(d, b, args.points, counts_pool, False, args.repeats, 0)
-            padded, _ = time_steps(d, b, args.points, counts_pool, True, args.repeats, 0)
-            rows.append({"d_model": d, "batch": b, "params": params, "packed_s": packed, "padded_s": padded,
-                         "packed_samples_per_s": b / packed, "speedup": padded / packed})
-    load_after = os.getloadavg()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, load average "
-          f"{load_before[0]:.2f} before, {load_after[0]:.2f} after; {args.points} points per part, part counts "
-          f"from {args.data} (mean {counts_pool.mean():.2f})")
-    print(f"{'d_model':>7} {'batch':>5} {'params':>10} {'packed (s)':>10} {'padded (s)':>10} {'shapes/s':>9} "
-          f"{'speedup':>8}")
-    for r in rows:
-        print(f"{r['d_model']:>7} {r['batch']:>5} {r['params']:>10,} {r['packed_s']:>10.2f} {r['padded_s']:>10.2f} "
-              f"{r['packed_samples_per_s']:>9.2f} {r['speedup']:>7.2f}x")
-    record = {
-        "benchmark": "SPAFormer training step (forward + matching + loss + backward + Adam), CPU, float32",
-        "command": " ".join(["benchmarks/bench_train_step.py", *(sys.argv[1:] if argv is None else argv)]),
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count(), "load_average_before": load_before, "load_average_after": load_after},
-        "versions": {"python": platform.python_version(), "torch": torch.__version__},
-        "torch_threads": torch.get_num_threads(), "repeats": args.repeats, "points_per_part": args.points,
-        "mean_parts_per_shape": float(counts_pool.mean()), "results": rows,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"wrote {args.out}")
+            runs = {}
+            for name in args.variants:
+                v = VARIANTS[name]
+                runs[name] = train_steps(size, b, args.points, pool, v, args.repeats,
+                                         warmup=2 if v.compile else 1)
+            ref = runs["packed"]
+            last = min(len(r["losses"]) for r in runs.values()) - 1  # the same step (batch) for all
+            for name, r in runs.items():
+                rows.append({"size": size, "batch": b, "variant": name, "params": r["params"],
+                             "step_s": r["median_s"], "cpu_s": r["cpu_median_s"],
+                             "first_step_s": r["first_step_s"], "samples_per_s": b / r["median_s"],
+                             "speedup_vs_packed": ref["median_s"] / r["median_s"],
+                             "loss_first": r["losses"][0], "loss_first_rel_diff": rel(r["losses"][0], ref["losses"][0]),
+                             "loss_last_rel_diff": rel(r["losses"][last], ref["losses"][last]),
+                             "grad_norm_rel_diff": rel(r["first_grad_norm"], ref["first_grad_norm"])})
+    print(record.header())
+    print(f"{args.points} points per part; part counts: {args.data or 'synthetic quickstart distribution'} "
+          f"(mean {pool.mean():.2f}); medians of {args.repeats} steps after warm-up")
+    print_table(["size", "batch", "variant", "params", "step (s)", "cpu (s)", "first (s)", "shapes/s",
+                 "vs packed", "rel diff: grad norm, last loss"],
+                [[r["size"], r["batch"], r["variant"], r["params"], r["step_s"], r["cpu_s"], r["first_step_s"],
+                  r["samples_per_s"], f"{r['speedup_vs_packed']:.2f}x",
+                  f"{r['grad_norm_rel_diff']:.1e}, {r['loss_last_rel_diff']:.1e}"] for r in rows])
+    print("vs packed > 1: faster than packed float32 eager. padded's loss differs by design: its batch-norm "
+          "statistics include the padding.")
+    record["points_per_part"] = args.points
+    record["repeats"] = args.repeats
+    record["part_counts"] = args.data or "synthetic quickstart distribution"
+    record["mean_parts_per_shape"] = float(pool.mean())
+    record["results"] = rows
+    record.write(args.out or default_out("train_step", args.quick))
     return 0
 
 

@@ -56,7 +56,8 @@ def test_builtin_suites_have_the_paper_runs_and_valid_configs():
     suites = builtin_suites()
     assert {n: len(s.runs) for n, s in suites.items()} == {
         "paper-ablations": 14, "paper-ablations-quick": 14, "paper-comparison": 24,
-        "paper-comparison-quick": 24, "multitask-vs-specific": 22, "multitask-vs-specific-quick": 22}
+        "paper-comparison-quick": 24, "multitask-vs-specific": 22, "multitask-vs-specific-quick": 22,
+        "shapeassembly-comparison": 18, "shapeassembly-comparison-quick": 18}
     quick = suites["paper-ablations-quick"]
     enc = {r.name: run_config(r).model for r in quick.runs if r.table == "encodings"}
     assert len(enc) == 7
@@ -72,6 +73,24 @@ def test_builtin_suites_have_the_paper_runs_and_valid_configs():
     assert vanilla.model_name() == "vanilla-transformer" and len(vanilla.data.categories) == 18
     multi = suites["multitask-vs-specific-quick"]
     assert sum(len(r.cells) for r in multi.runs if r.name == "multitask") == 22  # all + 21 categories
+
+
+def test_shapeassembly_suites_cover_the_furniture_columns_on_their_own_data(tmp_path, capsys, monkeypatch):
+    sa = get_suite("shapeassembly-comparison-quick")
+    assert sa.data == "data/shapeassembly-quick"
+    cols = {c for r in sa.runs for c, _ in r.cells}
+    assert cols == {"Chair", "Table", "Storage"}
+    rgl = run_config(sa.select(["rgl-net-storage"])[0])
+    assert rgl.model_name() == "rgl-net" and rgl.data.categories == ["StorageFurniture"]
+    assert rgl.train.epochs == 10
+    # The set is never built automatically (its programs carry a non-commercial licence): a missing
+    # one is a one-line error that says how to build it.
+    monkeypatch.chdir(tmp_path)
+    assert main(["benchmark", "shapeassembly-comparison-quick", "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "data/shapeassembly-quick, which does not exist" in err and "spaformer data shapeassembly" in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_list_and_unknown_suite(capsys):

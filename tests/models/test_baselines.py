@@ -197,9 +197,9 @@ def train_pa(model, batch: AssemblyBatch, max_steps: int, target: float = 100.0,
     return pa, max_steps
 
 
-# (learning rate, step budget): the steps measured to PA 100 (docs/baselines.md: 125, 150, 275,
-# 175, 150) with a margin of 1.8x or more.
-OVERFIT = {"global": (3e-3, 300), "lstm": (5e-3, 400), "dgl": (2e-3, 500), "rgl-net": (2e-3, 400),
+# (learning rate, step budget): the steps measured to PA 100 (docs/baselines.md: 150, 225, 300,
+# 800, 125) with a margin of 1.5x or more.
+OVERFIT = {"global": (5e-3, 300), "lstm": (5e-3, 400), "dgl": (2e-3, 500), "rgl-net": (3e-3, 1200),
            "vanilla-transformer": (3e-3, 300)}
 
 

@@ -56,13 +56,13 @@ def test_three_member_cycle_and_several_shapes(hm):
 
 def test_cost_matrices_come_from_one_batched_chamfer_call(hm, monkeypatch):
     calls = []
-    real = matching_mod.chamfer_batched
+    real = matching_mod.rigid_copy_chamfer
 
-    def counting(x, y, workers=1):
-        calls.append(x.shape[0])
-        return real(x, y, workers)
+    def counting(points, pose_x, pose_y, cloud=None, workers=1, trees=None):
+        calls.append(pose_x.shape[0])
+        return real(points, pose_x, pose_y, cloud, workers, trees)
 
-    monkeypatch.setattr(matching_mod, "chamfer_batched", counting)
+    monkeypatch.setattr(matching_mod, "rigid_copy_chamfer", counting)
     s1 = _row_of_parts(hm, [0, 1, 2, 3], [0, 1, 1, 1], "s1")
     s2 = _row_of_parts(hm, [10, 11, 12, 13], [0, 0, 1, 1], "s2")
     b = hm.batch_of(s1, s2)

@@ -337,3 +337,36 @@ def test_contact_connected_before_matching_uses_own_slots(hm):
     pred = hm.swapped_legs(s)
     assert contact_connected(pred, b, None).tolist() == [False] * 4
     assert contact_connected(pred, b, match_within_groups(pred, b)).tolist() == [True] * 4
+
+
+@pytest.mark.parametrize(("sym", "axis", "angle", "expected"), [
+    ([True, True, False], (0, 0, 1), 180.0, 0.0),  # mirrors across x and y: the half turn about z is a symmetry
+    ([True, True, False], (0, 0, 1), 170.0, 10.0),  # 10 degrees from that half turn
+    ([True, False, False], (0, 0, 1), 180.0, 180.0),  # one mirror alone makes no proper rotation
+    ([True, True, False], (1, 0, 0), 180.0, 180.0),  # the half turn about x needs mirrors across y and z
+    ([True, True, True], (0, 1, 0), 180.0, 0.0),
+    ([False, False, False], (0, 0, 1), 30.0, 30.0),
+])
+def test_symmetric_rotation_error(sym, axis, angle, expected):
+    from spaformer.geometry.rotation import axis_angle_to_quat
+    from spaformer.scoring.metrics import symmetric_rotation_error_deg
+
+    gt_q = axis_angle_to_quat(torch.tensor([[0.0, 1.0, 1.0]]) / math.sqrt(2), torch.tensor([0.7]))
+    turn = axis_angle_to_quat(torch.tensor([axis], dtype=torch.float32), torch.tensor([math.radians(angle)]))
+    pred_q = quat_multiply(gt_q, turn)  # the GT rotation followed by a turn in the part's own frame
+    err = symmetric_rotation_error_deg(pred_q, gt_q, torch.tensor([sym]))
+    assert err.item() == pytest.approx(expected, abs=1e-3)
+    assert rotation_error_deg(pred_q, gt_q).item() == pytest.approx(angle, abs=1e-3)
+
+
+def test_summary_reports_the_symmetric_rotation_error(hm):
+    # A box part (mirror-symmetric on every axis) turned half-way about z: raw error 180, symmetric 0.
+    s = hm.shape([hm.box_grid((2.0, 1.0, 0.5))], [hm.pose()], sym=[[True, True, True]])
+    b = hm.batch_of(s)
+    pred = hm.poses_tensor([hm.pose((0, 0, 0), hm.quat_about((0, 0, 1), 180.0))])
+    m = AssemblyMetrics()
+    m.update(b, pred)
+    out = m.compute()["overall"]
+    assert out["PA"] == 100.0
+    assert out["rot_err_deg"] == pytest.approx(180.0, abs=1e-3)
+    assert out["rot_err_sym_deg"] == pytest.approx(0.0, abs=1e-3)

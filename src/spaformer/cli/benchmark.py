@@ -33,8 +33,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--list", action="store_true", help="list the suites and exit")
     p.add_argument("--out", metavar="DIR", help="suite directory (default: runs/benchmarks/SUITE)")
     p.add_argument("--data", metavar="DIR",
-                   help="dataset directory for every run (default for -quick suites: the synthetic "
-                        "quickstart set, built if missing; for the others: each config's data.path)")
+                   help="dataset directory for every run (default for the shapeassembly-* suites: "
+                        "data/shapeassembly[-quick], which you build; for other -quick suites: the "
+                        "synthetic quickstart set, built if missing; for the others: each config's "
+                        "data.path)")
     p.add_argument("--only", metavar="NAME,...", help="run only these runs of the suite (comma-separated)")
     p.add_argument("--report-only", action="store_true",
                    help="do not train; rewrite the report from the runs that exist")
@@ -59,6 +61,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.report_only:
         overrides = list(args.overrides)
         data = args.data
+        if data is None and suite.data:
+            if not (Path(suite.data) / "meta.json").is_file():
+                raise FileNotFoundError(f"suite {suite.name!r} runs on {suite.data}, which does not exist "
+                                        f"(or give --data DIR); {suite.data_hint}")
+            data = suite.data
         if data is None and suite.quick:
             from spaformer.data.synthetic.presets import default_dataset_dir, ensure_quickstart_dataset
 

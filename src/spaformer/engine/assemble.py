@@ -232,9 +232,10 @@ class AssemblyResult:
         }
 
     def save(self, out_dir: str | os.PathLike, overwrite: bool = False, pictures: bool = True) -> Path:
-        """Write poses.json, assembled.ply, assembled.glb (mesh inputs), assembled.png, steps.png and
-        viewer.html into ``out_dir`` atomically (a temp dir renamed into place)."""
-        from spaformer.viz.render import part_colors, render_assembly, render_steps
+        """Write poses.json, assembled.ply, assembled.glb (mesh inputs), assembled.png (the prediction,
+        above the ground truth when it is known), steps.png and viewer.html into ``out_dir``
+        atomically (a temp dir renamed into place)."""
+        from spaformer.viz.render import part_colors, render_assembly, render_comparison, render_steps
         from spaformer.viz.viewer import write_viewer
 
         out = Path(out_dir)
@@ -253,7 +254,10 @@ class AssemblyResult:
             if pictures:
                 pa = self.part_accuracy
                 title = f"{self.num_parts} parts" + (f", PA {100 * pa:.0f}%" if pa is not None else "")
-                render_assembly(self.assembled, tmp / "assembled.png", title=title)
+                if self.gt_assembled is not None:  # prediction above the ground truth, same colours
+                    render_comparison(self.assembled, self.gt_assembled, tmp / "assembled.png", title=title)
+                else:
+                    render_assembly(self.assembled, tmp / "assembled.png", title=title)
                 render_steps(self.assembled, self.order, tmp / "steps.png", columns=min(self.num_parts, 6))
             write_viewer(tmp / "viewer.html", self.assembled, self.order, names=self.names,
                          gt_parts=self.gt_assembled, errors=self.part_errors, title=out.name)

@@ -49,6 +49,7 @@ _COLUMNS = (
     ("SR", "SR %", "{:.2f}"),
     ("PA_shape", "PA/shape %", "{:.2f}"),
     ("rot_err_deg", "rot err deg", "{:.2f}"),
+    ("rot_err_sym_deg", "rot err sym deg", "{:.2f}"),
     ("trans_rmse", "trans RMSE", "{:.4f}"),
 )
 

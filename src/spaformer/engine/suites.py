@@ -108,11 +108,17 @@ class Suite:
     runs: tuple[RunSpec, ...]
     quick: bool = False
     estimate: str = ""
+    # The dataset of every run when --data is not given: "" (each config's data.path, or for a quick
+    # suite the synthetic quickstart set, built if missing) or a directory that must exist.
+    data: str = ""
+    # How to build ``data`` when it is missing (shown in the error).
+    data_hint: str = ""
 
     @property
     def summary(self) -> str:
         """The one-line description, marking a quick CPU variant."""
-        quick = " [quick CPU variant: quickstart config, synthetic set]" if self.quick else ""
+        where = f"{self.data}" if self.data else "synthetic set"
+        quick = f" [quick CPU variant: quickstart config, {where}]" if self.quick else ""
         return self.description + quick
 
     def __post_init__(self) -> None:
@@ -246,11 +252,22 @@ _COMPARISON_COLUMNS = (
     ("Storage", "paper/storage", ("StorageFurniture",)),
     ("Daily", "paper/daily", DAILY),
 )
+_FURNITURE_COLUMNS = _COMPARISON_COLUMNS[:3]
+
+# The PartNet-structure set of docs/shapeassembly.md: programs under ../shared (non-commercial
+# licence), so it is never built automatically.
+_SHAPEASSEMBLY_BUILD = (
+    "build it from the ShapeAssembly programs (see docs/shapeassembly.md): "
+    "spaformer data shapeassembly PROGRAMS_DIR --partnet-splits ../shared/data/partnet_samples/stats --out {data}"
+)
+SHAPEASSEMBLY_QUICK_DATA = "data/shapeassembly-quick"
+SHAPEASSEMBLY_DATA = "data/shapeassembly"
 
 
-def _comparison(quick: bool) -> Suite:
+def _comparison(quick: bool, shapeassembly: bool = False) -> Suite:
     widths = _QUICK_WIDTHS if quick else _PAPER_WIDTHS
     epochs = ("train.epochs=10",) if quick else ()
+    columns = _FURNITURE_COLUMNS if shapeassembly else _COMPARISON_COLUMNS
     methods: list[tuple[str, str, Mapping[str, Any] | None, tuple[str, ...]]] = [
         ("SPAFormer", "spaformer", None, ())
     ]
@@ -263,7 +280,7 @@ def _comparison(quick: bool) -> Suite:
     )
     runs = []
     for label, slug, model, ov in methods:
-        for column, paper_cfg, cats in _COMPARISON_COLUMNS:
+        for column, paper_cfg, cats in columns:
             cfg, base_ov = (_QUICK, (*epochs, _cats(cats))) if quick else (paper_cfg, ())
             runs.append(
                 RunSpec(
@@ -276,6 +293,28 @@ def _comparison(quick: bool) -> Suite:
                     cells=((column, "overall"),),
                 )
             )
+    if shapeassembly:
+        data = SHAPEASSEMBLY_QUICK_DATA if quick else SHAPEASSEMBLY_DATA
+        tables = (
+            TableSpec(
+                "comparison",
+                "Comparison with baselines on PartNet's furniture layouts (ShapeAssembly cuboids; the paper's "
+                "Table 5 categories)",
+                "One model per method and column, trained and tested on PartNet's official splits of the "
+                "ShapeAssembly programs (box parts with PartNet's real part layouts).",
+            ),
+        )
+        name = "shapeassembly-comparison" + ("-quick" if quick else "")
+        description = "SPAFormer vs the baselines on PartNet chair/table/storage layouts (ShapeAssembly)"
+        if quick:
+            limit = "--points 256 --limit 1000 --workers 2"
+            hint = _SHAPEASSEMBLY_BUILD.format(data=data) + f" {limit}"
+            est = ("18 runs x 10 epochs on the ShapeAssembly quick set (1,000 programs per category, 256 "
+                   "points per part)")
+        else:
+            hint = _SHAPEASSEMBLY_BUILD.format(data=data)
+            est = "18 runs x 800 epochs on the full PartNet-split ShapeAssembly set: GPU days"
+        return Suite(name, description, tables, tuple(runs), quick, est, data=data, data_hint=hint)
     tables = (
         TableSpec(
             "comparison",
@@ -357,6 +396,7 @@ def _multitask(quick: bool) -> Suite:
 def builtin_suites() -> dict[str, Suite]:
     """Every built-in suite by name (built afresh on each call: no module state)."""
     suites = [f(q) for f in (_ablations, _comparison, _multitask) for q in (False, True)]
+    suites += [_comparison(q, shapeassembly=True) for q in (False, True)]
     return {s.name: s for s in suites}
 
 
@@ -374,7 +414,7 @@ def suite_listing() -> str:
     """One line per built-in suite: name, number of runs, description."""
     lines = []
     for s in builtin_suites().values():
-        lines.append(f"{s.name:<28} {len(s.runs):>3} runs  {s.summary}")
+        lines.append(f"{s.name:<31} {len(s.runs):>3} runs  {s.summary}")
     return "\n".join(lines)
 
 

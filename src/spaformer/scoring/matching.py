@@ -27,8 +27,7 @@ from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
-from spaformer.geometry.chamfer import chamfer_batched
-from spaformer.geometry.rotation import apply_pose
+from spaformer.geometry.rigid_chamfer import canonical_trees, rigid_copy_chamfer
 
 DEFAULT_MATCH_POINTS = 100
 
@@ -98,7 +97,8 @@ def group_cost_matrices(
 
     Group g's block, reshaped (n_g, n_g), holds ``C[i, j] = CD(pred_{m_i}(p_{m_i}), gt_{m_j}(p_{m_i}))``
     for its members ``m``: the part chamfer that the metrics compute for slot ``m_i`` if it is
-    matched to ``m_j``. One batched chamfer call over every pair of the batch.
+    matched to ``m_j``. Both clouds of a pair are copies of slot ``m_i``'s points, so one KD-tree
+    per slot serves its whole row (:func:`spaformer.geometry.rigid_chamfer.rigid_copy_chamfer`).
     """
     sizes = layout.sizes
     if len(sizes) == 0:
@@ -115,9 +115,10 @@ def group_cost_matrices(
     base = layout.offsets[:-1][pair_group]
     rows = layout.members[base + r // n]
     cols = layout.members[base + r % n]
-    pred_pts = apply_pose(pred.detach().cpu().to(points.dtype), points)[rows]
-    gt_pts = apply_pose(batch.poses.detach().cpu().to(points.dtype)[cols], points[rows])
-    return chamfer_batched(pred_pts, gt_pts, workers=workers)
+    trees = canonical_trees(points, layout.members.tolist())
+    pred_poses = pred.detach().cpu()[rows]
+    gt_poses = batch.poses.detach().cpu()[cols]
+    return rigid_copy_chamfer(points, pred_poses, gt_poses, rows, workers, trees).chamfer
 
 
 @torch.no_grad()

@@ -6,7 +6,8 @@ within geometric groups (:mod:`spaformer.scoring.matching`), deterministically.
 
 Per part (slot s, compared with GT slot ``perm[s]``, all points of the part):
 - part chamfer ``CD(pred_s(p_s), gt_{perm[s]}(p_s))``; the part is **correct** when it is < 0.01;
-- rotation error: geodesic angle in degrees between the predicted and GT rotations;
+- rotation error: geodesic angle in degrees between the predicted and GT rotations, and the same
+  up to the part's mirror-pair half turns (:func:`symmetric_rotation_error_deg`);
 - translation error: ``|t_s - t*_{perm[s]}|`` in units of the normalised shape.
 
 Per shape: **SCD** ``CD(union of predicted parts, union of GT parts)`` over real points only;
@@ -34,8 +35,9 @@ import torch
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
-from spaformer.geometry.chamfer import chamfer_batched, chamfer_packed, nearest_neighbors
-from spaformer.geometry.rotation import apply_pose, geodesic_angle
+from spaformer.geometry.chamfer import nearest_neighbors
+from spaformer.geometry.rigid_chamfer import assembled_chamfer, canonical_trees, rigid_copy_chamfer
+from spaformer.geometry.rotation import apply_pose, geodesic_angle, quat_multiply
 from spaformer.scoring.matching import (
     DEFAULT_MATCH_POINTS,
     check_matching,
@@ -64,8 +66,11 @@ def _check_pred(pred: Tensor, batch: AssemblyBatch) -> None:
 
 
 def part_chamfer(pred: Tensor, gt: Tensor, points: Tensor, workers: int = 1) -> Tensor:
-    """``CD(pred_s(p_s), gt_s(p_s))`` of every part. pred, gt: (T, 7); points: (T, N, 3) -> (T,)."""
-    return chamfer_batched(apply_pose(pred, points), apply_pose(gt, points), workers=workers)
+    """``CD(pred_s(p_s), gt_s(p_s))`` of every part. pred, gt: (T, 7); points: (T, N, 3) -> (T,) float64.
+
+    Exact (:func:`spaformer.geometry.rigid_chamfer.rigid_copy_chamfer`: one KD-tree per canonical
+    part cloud answers both directions)."""
+    return rigid_copy_chamfer(points, pred, gt, workers=workers).chamfer
 
 
 def part_correct(part_cd: Tensor, threshold: float = PA_THRESHOLD) -> Tensor:
@@ -77,13 +82,10 @@ def shape_chamfer(pred: Tensor, gt: Tensor, points: Tensor, part_offsets: Tensor
     """SCD of every shape over its real points only (not x1000).
 
     pred, gt: (T, 7); points: (T, N, 3); part_offsets: (B+1,). Shape b's clouds are its parts posed
-    by ``pred`` and by ``gt`` (P_b * N points each). Returns (B,).
+    by ``pred`` and by ``gt`` (P_b * N points each). Returns (B,) float64 (exact:
+    :func:`spaformer.geometry.rigid_chamfer.assembled_chamfer`).
     """
-    n = points.shape[1]
-    x = apply_pose(pred, points).reshape(-1, 3)
-    y = apply_pose(gt, points).reshape(-1, 3)
-    offsets = part_offsets.to(points.device) * n
-    return chamfer_packed(x, offsets, y, offsets, workers=workers)
+    return assembled_chamfer(points, pred, gt, part_offsets, workers=workers)
 
 
 def shape_chamfer_paper_compat(
@@ -130,6 +132,31 @@ def shape_chamfer_paper_compat(
 def rotation_error_deg(pred_q: Tensor, gt_q: Tensor) -> Tensor:
     """Geodesic angle in degrees between predicted and GT rotations. (T, 4) x (T, 4) -> (T,)."""
     return torch.rad2deg(geodesic_angle(pred_q, gt_q))
+
+
+# Half turns about the canonical x, y and z axes as scalar-first quaternions: (3, 4).
+_HALF_TURNS = torch.tensor([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def symmetric_rotation_error_deg(pred_q: Tensor, gt_q: Tensor, sym: Tensor) -> Tensor:
+    """Rotation error up to the part's own mirror symmetries, in degrees. (T, 4) x (T, 4) x (T, 3) -> (T,).
+
+    A part whose canonical frame has mirror planes across two axes i and j (``sym`` flags) is also
+    symmetric under their product, the half turn S_k about the third axis k, so the GT rotation
+    ``q*`` and ``q* S_k`` place it identically. The error is the smallest geodesic angle between
+    ``pred_q`` and ``q*`` or any such ``q* S_k`` (with all three flags, the half turns about every
+    axis). Symmetries the flags do not describe (a cylinder's turns, a square's quarter turns) are
+    not taken into account.
+    """
+    err = rotation_error_deg(pred_q, gt_q)
+    flags = sym.bool()
+    turns = _HALF_TURNS.to(gt_q.device, gt_q.dtype)
+    for k in range(3):
+        allowed = flags[:, [i for i in range(3) if i != k]].all(dim=1)
+        if bool(allowed.any()):
+            turned = rotation_error_deg(pred_q, quat_multiply(gt_q, turns[k].expand_as(gt_q)))
+            err = torch.where(allowed, torch.minimum(err, turned), err)
+    return err
 
 
 def translation_error(pred_t: Tensor, gt_t: Tensor) -> Tensor:
@@ -267,6 +294,7 @@ class ShapeRecord:
     trans_sq_sum: float
     part_cd: tuple[float, ...] = field(default=())
     matching: tuple[int, ...] = field(default=())
+    rot_err_sym_sum_deg: float | None = None
 
     @property
     def pa(self) -> float:
@@ -296,7 +324,7 @@ class ShapeRecord:
 
 
 METRIC_KEYS = ("shapes", "parts", "contacts", "SCD", "PA", "CA", "SR", "PA_shape", "rot_err_deg",
-               "trans_rmse")
+               "rot_err_sym_deg", "trans_rmse")
 METRIC_UNITS = {
     "SCD": "shape chamfer x1000 (squared distances, normalised shape units)",
     "PA": "% of parts with part chamfer < threshold (micro over parts)",
@@ -304,6 +332,7 @@ METRIC_UNITS = {
     "SR": "% of shapes with every part correct",
     "PA_shape": "% mean over shapes of per-shape PA",
     "rot_err_deg": "mean geodesic rotation error over parts, degrees",
+    "rot_err_sym_deg": "mean over parts of the rotation error up to the part's mirror-pair half turns, degrees",
     "trans_rmse": "sqrt(mean over parts of |t - t*|^2), normalised shape units",
 }
 
@@ -326,6 +355,8 @@ def summarize(records: Sequence[ShapeRecord]) -> dict[str, Any]:
         "SR": 100.0 * sum(r.success for r in records) / shapes,
         "PA_shape": 100.0 * math.fsum(r.pa for r in records) / shapes,
         "rot_err_deg": math.fsum(r.rot_err_sum_deg for r in records) / parts,
+        "rot_err_sym_deg": (None if any(r.rot_err_sym_sum_deg is None for r in records)
+                            else math.fsum(r.rot_err_sym_sum_deg for r in records) / parts),
         "trans_rmse": math.sqrt(math.fsum(r.trans_sq_sum for r in records) / parts),
     }
 
@@ -366,21 +397,25 @@ def score_batch(
         perm = perm.cpu().long()
     gt = batch.poses[perm]
     pts = batch.points
-    cd = part_chamfer(pred, gt, pts, cfg.workers)
+    trees = canonical_trees(pts)  # one KD-tree per canonical part cloud, for part and shape chamfers
+    parts = rigid_copy_chamfer(pts, pred, gt, workers=cfg.workers, trees=trees)
+    cd = parts.chamfer
     ok = part_correct(cd, cfg.pa_threshold)
     if cfg.paper_compat:
         scd = shape_chamfer_paper_compat(pred, gt, pts, batch.part_offsets, workers=cfg.workers)
         connected = contact_connected(pred, batch, None, all_reflections=True, threshold=cfg.ca_threshold)
     else:
-        scd = shape_chamfer(pred, gt, pts, batch.part_offsets, cfg.workers)
+        scd = assembled_chamfer(pts, pred, gt, batch.part_offsets, parts, cfg.workers, trees)
         connected = contact_connected(pred, batch, perm, threshold=cfg.ca_threshold)
     rot = rotation_error_deg(pred[:, 3:], gt[:, 3:]).double()
+    rot_sym = symmetric_rotation_error_deg(pred[:, 3:], gt[:, 3:], batch.sym).double()
     tsq = (pred[:, :3] - gt[:, :3]).double().square().sum(-1)
     b = batch.batch_size
     sidx = batch.shape_index
     cidx = batch.contact_shape_index
     n_correct = torch.zeros(b, dtype=torch.long).index_add(0, sidx, ok.long())
     rot_sum = torch.zeros(b, dtype=torch.float64).index_add(0, sidx, rot)
+    rot_sym_sum = torch.zeros(b, dtype=torch.float64).index_add(0, sidx, rot_sym)
     tsq_sum = torch.zeros(b, dtype=torch.float64).index_add(0, sidx, tsq)
     n_conn = torch.zeros(b, dtype=torch.long).index_add(0, cidx, connected.long())
     n_cont = batch.contact_offsets[1:] - batch.contact_offsets[:-1]
@@ -398,6 +433,7 @@ def score_batch(
             n_connected=int(n_conn[i]),
             scd=float(scd[i]),
             rot_err_sum_deg=float(rot_sum[i]),
+            rot_err_sym_sum_deg=float(rot_sym_sum[i]),
             trans_sq_sum=float(tsq_sum[i]),
             part_cd=tuple(cd_list[offs[i]:offs[i + 1]]),
             matching=tuple(local_perm[offs[i]:offs[i + 1]]),

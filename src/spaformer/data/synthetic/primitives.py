@@ -88,6 +88,10 @@ def align_y(direction: Vec3) -> np.ndarray:
     c = float(y @ d)
     if np.linalg.norm(v) < 1e-12:
         return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    if c < -0.99:
+        # Rodrigues' 1 / (1 + c) loses digits as d nears -y (1.7e-7 off at d = (1e-5, -1, 0)):
+        # turn y onto -y by a half turn about x, then -y onto d, i.e. y onto -d, from far away.
+        return align_y(-d) @ np.diag([1.0, -1.0, -1.0])
     k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + k + k @ k / (1 + c)
 
