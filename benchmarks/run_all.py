@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 
 # Arguments of the full run (``make bench``) beyond each script's defaults, chosen to fit the 15 minutes.
 FULL_ARGS: dict[str, list[str]] = {
-    "bench_evaluate.py": ["--repeats", "1"],
+    "bench_evaluate.py": ["--repeats", "1", "--predictors", "gt,noisy-gt:0.05"],
     "bench_train_step.py": ["--repeats", "2"],
 }
 # The smoke run's arguments (``--quick`` where a script has it).
