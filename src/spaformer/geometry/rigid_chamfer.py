@@ -19,8 +19,9 @@ its own part's copy (an upper bound of its distance to the whole other assembly)
 the other parts whose bounding box is closer than that bound, in those parts' canonical trees.
 
 All values equal those of :func:`spaformer.geometry.chamfer.chamfer_batched` /
-:func:`~spaformer.geometry.chamfer.chamfer_packed` on the posed clouds: the squared distances are
-recomputed from the posed points of the pairs found. No gradient (metrics and matching).
+:func:`~spaformer.geometry.chamfer.chamfer_packed` on the posed clouds up to rounding (the
+squared distances are the search's own, measured in float64 in the canonical frame; tested to
+1e-9 relative). No gradient (metrics and matching).
 """
 
 from __future__ import annotations
