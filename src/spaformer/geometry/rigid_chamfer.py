@@ -80,6 +80,12 @@ def _to_frame(points: np.ndarray, rot: np.ndarray, trans: np.ndarray) -> np.ndar
     return (points - trans) @ rot
 
 
+def _coordinate_scale(canon: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> float:
+    """An upper bound of every world coordinate's size: the largest canonical coordinate plus the
+    largest translation, for canonical clouds ``canon`` (C, N, 3) and translations (K, 3)."""
+    return float(np.abs(canon).max() + max(np.abs(tx).max(), np.abs(ty).max()))
+
+
 def _slack(bound: float, scale: float) -> float:
     """``bound`` widened by the rounding slack for coordinates of size ``scale``."""
     return bound * (1 + _BOUND_SLACK) + _ABS_SLACK * (1.0 + scale)
@@ -143,7 +149,7 @@ def rigid_copy_chamfer(
     q_xy = _posed(src, rel_r, rel_t)
     q_yx = (src - rel_t[:, None]) @ rel_r
     bounds = np.sqrt(np.square(q_xy - src).sum(-1).max(-1))  # (K,) max_i |X_i - Y_i|
-    scale = float(np.abs(canon).max() + max(np.abs(tx).max(), np.abs(ty).max()))
+    scale = _coordinate_scale(canon, tx, ty)
     d_xy = np.empty((k, n))
     d_yx = np.empty((k, n))
     with kdtree_threads(workers):
@@ -240,7 +246,7 @@ def assembled_chamfer(
         ry, ty = _pose_arrays(pose_y)
         lo, hi = canon.min(1), canon.max(1)
         x_box, y_box = _posed_boxes(lo, hi, rx, tx), _posed_boxes(lo, hi, ry, ty)
-        scale = float(np.abs(canon).max() + max(np.abs(tx).max(), np.abs(ty).max()))
+        scale = _coordinate_scale(canon, tx, ty)
         with kdtree_threads(workers):
             d_xy = _union_distances(own_xy, _posed(canon, rx, tx), x_box, y_box, ry, ty, offsets, trees, scale)
             d_yx = _union_distances(own_yx, _posed(canon, ry, ty), y_box, x_box, rx, tx, offsets, trees, scale)
