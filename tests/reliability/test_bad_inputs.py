@@ -197,7 +197,7 @@ ORDER_CASES = {
     "repeats_a_part": ("0,0", ["--order: part 0 appears more than once"]),
     "skips_a_part": ("0,2", ["--order: part index 2 is out of range [0, 1]"]),
     "too_short": ("1", ["--order: has 1 entries for 2 parts"]),
-    "not_numbers": ("a,b", ["--order: expected part indices like 3,1,0,2"]),
+    "not_numbers": ("a,b", ["--order:", "part indices like 3,1,0,2"]),
     "negative_index": ("-1,0", ["--order: part index -1 is out of range"]),
 }
 
@@ -316,7 +316,8 @@ CONFIG_CASES = {
     "unknown_key": (["train.epochz=1"], ["unknown config key train.epochz", "epochs"]),
     "unknown_section": (["trian.epochs=1"], ["unknown config section 'trian'"]),
     "mistyped_value": (["train.epochs=many"], ["train.epochs: expected an integer, got 'many'"]),
-    "negative_lr": (["optim.lr=-0.001"], ["optim.lr must be > 0, got -0.001"]),
+    "negative_lr": (["optim.lr=-0.001"], ["optim.lr must be a finite number > 0, got -0.001"]),
+    "infinite_lr": (["optim.lr=inf"], ["optim.lr must be a finite number > 0, got inf"]),
     "bad_order_pattern": (["data.order=sideways"], ["data.order: unknown order pattern 'sideways'"]),
     "unknown_model_option": (["model.widthh=3"], ["model:"]),
     "override_without_key": (["=3"], ["override '=3'"]),

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from spaformer import safety
 from spaformer.data.record import Assembly, InvalidAssemblyError
 
 FORMAT_NAME = "spaformer-assembly"
@@ -86,10 +87,12 @@ def prepare_output_dir(out_dir: str | os.PathLike, overwrite: bool) -> tuple[Pat
     directory if its parent is not writable.
     """
     out = Path(out_dir)
+    safety.check_output_path(out, "--out")  # never the current directory, the package, ...
     if out.exists() and not overwrite:
         raise DatasetExistsError(f"output directory {out} already exists (pass --overwrite to replace it)")
     if out.exists() and not out.is_dir():
         raise DatasetExistsError(f"output path {out} exists and is not a directory")
+    safety.check_replaceable(out, safety.DATASET_DIR, "--overwrite")  # only a dataset of ours is replaced
     parent = out.absolute().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -108,30 +111,21 @@ def prepare_output_dir(out_dir: str | os.PathLike, overwrite: bool) -> tuple[Pat
 def check_output_not_over_inputs(
     out_dir: str | os.PathLike, inputs: Iterable[str | os.PathLike | None], flag: str = "--out"
 ) -> None:
-    """Refuse an output directory that is, or lies above, one of the command's inputs: replacing it
-    (with ``--overwrite``) would delete the input. Raises ValueError naming both."""
-    out = Path(out_dir).resolve()
-    for raw in inputs:
-        if raw is None or not Path(raw).exists():  # e.g. the name of shipped weights, not a path
-            continue
-        src = Path(raw).resolve()
-        if src == out or out in src.parents:
-            raise ValueError(f"{flag} {out_dir}: writing there would delete the input {raw} (it is or "
-                             f"contains it); choose another output directory")
+    """Refuse an output directory by :func:`spaformer.safety.check_output_path`: never an input, nor
+    above one; never inside an input that is a dataset, a checkpoint or a run directory (a directory
+    with meta.json, checkpoint.json or checkpoints/; other input folders, e.g. a mesh root, may hold
+    the output). Raises UnsafeOutputError (a ValueError) naming the flag and the input."""
+    given = [Path(raw) for raw in inputs if raw is not None]
+    held = [p for p in given if p.is_dir() and any((p / m).exists() for m in ("meta.json", "checkpoint.json",
+                                                                              "checkpoints"))]
+    safety.check_output_path(out_dir, flag, inputs=held, sources=[p for p in given if p not in held])
 
 
 def commit_output_dir(tmp: Path, out: Path) -> None:
-    """Atomically move a completed ``tmp`` directory to ``out`` (replacing an old ``out``)."""
+    """Atomically move a completed ``tmp`` directory to ``out`` (replacing an old ``out``, which must be a
+    dataset: :data:`spaformer.safety.DATASET_DIR`)."""
     _fsync_dir(tmp)
-    if out.exists():
-        old = out.with_name(out.name + ".old")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old)
-    else:
-        os.replace(tmp, out)
+    safety.publish(tmp, out, safety.DATASET_DIR, None, "--overwrite")  # no marker: it would change the hash
     _fsync_dir(out.absolute().parent)
 
 
@@ -346,6 +340,12 @@ class AssemblyStore:
         self._index = {sid: i for i, sid in enumerate(self.shape_ids)}
         if len(self._index) != s:
             raise DatasetFormatError(f"{r / 'shapes.json'}: shape ids are not unique")
+        listed = meta.get("categories")
+        if isinstance(listed, list):
+            unlisted = [(sid, c) for sid, c in zip(self.shape_ids, self.categories, strict=True) if c not in listed]
+            if unlisted:
+                raise DatasetFormatError(f"{r / 'shapes.json'}: shape {unlisted[0][0]!r} has category "
+                                         f"{unlisted[0][1]!r}, which meta.json's categories do not list")
         self.sem_labels: list[str] = list(meta.get("sem_labels", []))
         n_labels = max(len(self.sem_labels), 1)
         if len(self.sem_ids) and (self.sem_ids.max() >= n_labels or self.sem_ids.min() < 0):
@@ -391,13 +391,23 @@ class AssemblyStore:
         path = self.root / "splits" / f"{name}.txt"
         if not path.is_file():
             raise DatasetFormatError(f"{self.root}: no split {name!r} (has: {', '.join(self.split_names())})")
-        out = []
-        for line_no, line in enumerate(path.read_text().splitlines(), 1):
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as e:
+            line_no = path.read_bytes()[: e.start].count(b"\n") + 1
+            raise DatasetFormatError(f"{path}:{line_no}: not UTF-8 text (byte {e.object[e.start]:#04x} at offset "
+                                     f"{e.start})") from e
+        out, first_line = [], {}
+        for line_no, line in enumerate(text.splitlines(), 1):
             sid = line.strip()
             if not sid:
                 continue
             if sid not in self._index:
                 raise DatasetFormatError(f"{path}:{line_no}: unknown shape id {sid!r}")
+            if sid in first_line:  # it would be trained on or scored twice
+                raise DatasetFormatError(f"{path}:{line_no}: shape id {sid!r} is listed twice (first on line "
+                                         f"{first_line[sid]})")
+            first_line[sid] = line_no
             out.append(self._index[sid])
         return np.asarray(out, dtype=np.int64)
 

@@ -41,6 +41,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from spaformer import safety
 from spaformer.data import groups as groups_mod
 from spaformer.data.loader import renumber_first_appearance
 from spaformer.data.record import Assembly, InvalidAssemblyError, validate_order
@@ -230,6 +231,7 @@ def load_pickled_npy(path: str | os.PathLike, trust_pickle: bool, what: str = "t
         except ValueError as e:
             raise SourceFormatError(f"{path}: not a .npy file ({e})") from e
         if not dtype.hasobject:
+            safety.check_npy_size(path)  # a forged header: refused before allocating what it claims
             f.seek(0)
             return np.load(f, allow_pickle=False)
         if not trust_pickle:
@@ -617,6 +619,7 @@ class BuildSettings:
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        safety.check_parallelism(self.workers, "--workers")
 
 
 def work_dir_of(out_dir: Path) -> Path:

@@ -15,7 +15,9 @@ becomes the record's ``given_order`` (then every object needs one). Other files 
 (listed in the report).
 
 Per part, ``n_points`` points are sampled (area-weighted, then FPS) with a generator fixed by
-(seed, shape id); :func:`build_assembly` computes frames, scale, groups (geometry only: there are
+(seed, the object folder's own name): not by the shape id, which depends on where the import started
+(``applaro`` imported alone, ``Bench/applaro`` with its siblings), so an object samples the same
+points, and scores the same, either way; :func:`build_assembly` computes frames, scale, groups (geometry only: there are
 no semantic labels), reflection flags and contacts. Splits: every shape in ``test``, or with
 ``split_ratios`` (e.g. 70, 10, 20) a deterministic split per category by a hash of the shape id.
 Bad objects are dropped and reported; if every object is bad, the build fails.
@@ -112,7 +114,14 @@ def find_objects(root: Path) -> list[Path]:
 
 
 def part_files(obj_dir: Path) -> list[Path]:
-    """An object's part meshes in natural order of their names."""
+    """An object's part meshes in natural order of their names. A mesh name that is not a regular
+    file (a FIFO, a device, a link to one, a folder, a broken link) is refused, never skipped: the
+    shape would silently be built with fewer parts."""
+    for p in obj_dir.iterdir():
+        if p.suffix.lower() in MESH_EXTENSIONS and not p.is_file():
+            kind = ("a broken link" if p.is_symlink() and not p.exists() else "a folder" if p.is_dir()
+                    else "not a regular file (a FIFO, socket or device, or a link to one)")
+            raise SourceFormatError(f"{p}: a part file that is {kind}; remove it or replace it by a mesh file")
     return sorted((p for p in obj_dir.iterdir() if is_mesh_file(p)), key=lambda p: natural_key(p.name))
 
 
@@ -152,7 +161,7 @@ def build_object(job: ShapeJob) -> Assembly:
     order = None
     if a["with_orders"]:
         order = read_order(obj_dir / ORDER_FILE, names)
-    rng = shape_rng(a["seed"], job.shape_id)
+    rng = shape_rng(a["seed"], a["seed_key"])
     points = [
         sample_part_points([f], a["n_points"], rng, f"shape {job.shape_id!r} part {i} ({f.name})")
         for i, f in enumerate(files)
@@ -225,6 +234,7 @@ def plan_meshes(config: MeshFolderConfig) -> tuple[list[ShapeJob], dict[str, Any
                     "n_points": config.n_points,
                     "max_parts": config.max_parts,
                     "seed": config.seed,
+                    "seed_key": d.absolute().name,  # the folder's name, wherever the import started
                     "with_orders": with_orders,
                 },
             )
