@@ -51,3 +51,11 @@ def test_unknown_weights_and_objects_are_one_line_errors(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "nope" in err and "quickstart" in err
     assert main(["demo", "--out", str(tmp_path / "b"), "--objects", "sofa"]) == 1
     assert "unknown demo object 'sofa'" in capsys.readouterr().err
+
+
+def test_demo_writes_under_runs_by_default(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--objects", "synthetic_lamp_1", "--device", "cpu"]) == 0
+    assert (tmp_path / "runs" / "demo" / "index.html").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]  # nothing else left in the cwd
+    assert f"index: {(tmp_path / 'runs' / 'demo' / 'index.html').resolve()}" in capsys.readouterr().out

@@ -4,6 +4,10 @@ Each module in ``COMMAND_MODULES`` defines ``register(subparsers)`` which adds i
 sets ``func`` (a callable taking the parsed ``argparse.Namespace`` and returning an exit code).
 User errors (bad input files, bad arguments) are reported on one line naming the input and the
 problem, with a non-zero exit code; ``--debug`` shows the traceback instead.
+
+The modules import only the standard library (and :mod:`spaformer.cli.options`) at import time;
+engine code, torch and scipy are imported inside each ``func``, so ``--help``, ``--version`` and
+argument errors answer in well under a second.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import typing
 from collections.abc import Sequence
 
 from spaformer import __version__
@@ -23,14 +28,23 @@ COMMAND_MODULES = (
     "spaformer.cli.benchmark",
     "spaformer.cli.assemble",
     "spaformer.cli.demo",
+    "spaformer.cli.weights",
 )
 
 # Exceptions that describe a problem with the user's input rather than a bug.
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, KeyError, LookupError)
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line, ``spaformer CMD: error: MSG (see spaformer CMD
+    --help)``, exit code 2 (argparse's default prints the whole usage first)."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="spaformer",
         description="Sequential 3D part assembly: data, training, evaluation, inference and pictures.",
     )

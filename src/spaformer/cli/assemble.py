@@ -6,8 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spaformer.data.store import check_output_not_over_inputs
-from spaformer.engine.assemble import load, parse_order, read_part
+from spaformer.cli.options import add_device
 
 
 def register(subparsers) -> None:
@@ -18,48 +17,58 @@ def register(subparsers) -> None:
                     "cloud (PLY) / meshes (GLB), pictures and an interactive viewer page into --out.",
     )
     p.add_argument("checkpoint", help="checkpoint directory, run directory or its checkpoint.json, or the "
-                                      "name of shipped weights (quickstart)")
+                                      "name of shipped weights (spaformer weights lists them)")
     p.add_argument("parts", nargs="+", help="part files: .obj .stl .ply .off .glb .gltf meshes, "
                                             ".npy (N, 3) / .xyz / .ply point clouds")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--order", help="assembly order as part indices into PARTS, e.g. 3,1,0,2 (step k "
-                                   "assembles part order[k]); default: the parts in the order given")
+    g.add_argument("--order", metavar="MODE",
+                   help="assembly order: predicted (the checkpoint's order predictor; the default when it has "
+                        "one), input (the parts as given; the default otherwise), refine (re-order by the "
+                        "training pattern of a first assembly, and again), a pattern such as diagonal (with "
+                        "--gt), or part indices into PARTS like 3,1,0,2 (step k assembles part order[k])")
     g.add_argument("--order-file", type=Path,
                    help="a text file holding the order (part indices separated by commas or spaces)")
+    p.add_argument("--order-search", type=int, default=1, metavar="K",
+                   help="assemble with the K most likely predicted orders and keep the assembly with the best "
+                        "self-consistency (contact coverage minus interpenetration); costs K assemblies")
     p.add_argument("--out", type=Path, required=True, help="output directory (written atomically)")
     p.add_argument("--points", type=int, default=None,
                    help="points per part (default: the checkpoint's training data)")
     p.add_argument("--seed", type=int, default=0, help="seed of the surface sampling of meshes")
     p.add_argument("--gt", action="store_true",
                    help="the parts are given in their assembled pose: also score each part against it")
-    p.add_argument("--device", default="cpu", help="cpu, cuda, or auto")
+    add_device(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out directory")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from spaformer.data.store import check_output_not_over_inputs
+    from spaformer.engine.assemble import load, parse_order, read_part
+
     out: Path = args.out
     check_output_not_over_inputs(out, [args.checkpoint, args.order_file, *args.parts])
     if out.exists() and not args.overwrite:
         raise FileExistsError(f"{out}: already exists (pass --overwrite to replace it)")
     n = len(args.parts)
-    order = None
+    order: str | None = None
     if args.order is not None:
-        order = parse_order(args.order, n, "--order")
+        order = args.order
     elif args.order_file is not None:
         if not args.order_file.is_file():
             raise FileNotFoundError(f"{args.order_file}: order file does not exist")
-        order = parse_order(args.order_file.read_text(), n, str(args.order_file))
+        order = ",".join(map(str, parse_order(args.order_file.read_text(), n, str(args.order_file)).tolist()))
     assembler = load(args.checkpoint, n_points=args.points, device=args.device)
     if n > assembler.max_parts:
         raise ValueError(f"{n} parts given; this model assembles at most {assembler.max_parts}")
     parts = [read_part(f) for f in args.parts]
-    result = assembler.assemble(parts, order, seed=args.seed, ground_truth=args.gt)
-    if order is None:
-        print(f"no order given: assembling in the input order {','.join(map(str, result.order.tolist()))}")
+    if order is None and assembler.order_warning:
+        print(assembler.order_warning)
+    result = assembler.assemble(parts, order, seed=args.seed, ground_truth=args.gt, search=args.order_search)
+    print(f"order ({result.order_source}): {','.join(map(str, result.order.tolist()))}")
     result.save(out, overwrite=args.overwrite)
     pa = result.part_accuracy
-    print(f"assembled {n} parts ({assembler.n_points} points each)"
+    print(f"assembled {n} part{'' if n == 1 else 's'} ({assembler.n_points} points each)"
           + (f", part accuracy {100 * pa:.1f}%" if pa is not None else "") + f" -> {out}")
     print(f"viewer: {out / 'viewer.html'}")
     return 0

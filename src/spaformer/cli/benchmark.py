@@ -2,11 +2,14 @@
 
     spaformer benchmark --list
     spaformer benchmark paper-ablations-quick [--out DIR] [--data DIR] [--only NAME,...] [KEY=VALUE ...]
+    spaformer benchmark path/to/my-suite.yaml budget.updates=200 budget.seeds=[0]
     spaformer benchmark paper-ablations-quick --report-only
 
+A suite is a YAML file (docs/benchmarks.md); ``budget.*`` / ``encoder.*`` overrides change the
+suite's budget and part encoder, the other ``section.key=value`` overrides every run's config.
 Resumable: run the same command again after an interruption; finished runs are skipped, an
-interrupted one resumes from its last checkpoint. One line of progress per run; the report
-(``DIR/report/``: README.md tables, results.json, PNG charts) is rewritten at the end.
+interrupted one resumes from its last checkpoint. One line of progress per run and seed; the
+report (``DIR/report/``: README.md tables, results.json, PNG charts) is rewritten at the end.
 """
 
 from __future__ import annotations
@@ -22,14 +25,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "benchmark",
         help="run a named suite of experiments (train + evaluate, resumable) and write its report",
-        description="Run every experiment of a named suite (train, then evaluate on the test split) into "
-        "DIR/runs/<run>, one progress line per run, then write DIR/report/ (Markdown tables laid out like "
-        "the paper's, results.json with every number, PNG charts). Rerun the same command to resume: "
-        "finished runs are skipped, interrupted ones resume. See docs/benchmarks.md.",
+        description="Run every experiment of a suite (train each seed, then evaluate on the test split) into "
+        "DIR/runs/<run>/seed-<s>, one progress line per run and seed, then write DIR/report/ (Markdown tables "
+        "of mean ± std over seeds with ties marked, laid out like the paper's; learning curves; results.json "
+        "with every number). Rerun the same command to resume: finished runs are skipped, interrupted ones "
+        "resume. See docs/benchmarks.md.",
     )
-    p.add_argument("suite", nargs="?", metavar="SUITE", help="suite name (see --list)")
+    p.add_argument("suite", nargs="?", metavar="SUITE", help="suite name (see --list) or a suite .yaml file")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
-                   help="dotted config overrides applied to every run, e.g. train.threads=2")
+                   help="budget.KEY / encoder.KEY change the suite (e.g. budget.updates=200 budget.seeds=[0]); "
+                        "other dotted overrides apply to every run's config, e.g. train.threads=2")
     p.add_argument("--list", action="store_true", help="list the suites and exit")
     p.add_argument("--out", metavar="DIR", help="suite directory (default: runs/benchmarks/SUITE)")
     p.add_argument("--data", metavar="DIR",
@@ -45,21 +50,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spaformer.engine.suites import get_suite, run_suite, suite_listing, write_report
+    from spaformer.engine.suites import get_suite, run_suite, split_overrides, suite_listing, write_report
 
     if args.list:
         print(suite_listing())
         return 0
     if not args.suite:
         raise ValueError("name a suite (spaformer benchmark --list shows them)")
-    suite = get_suite(args.suite)
+    suite_overrides, run_overrides = split_overrides(args.overrides)
+    suite = get_suite(args.suite).with_overrides(suite_overrides)
     suite_dir = Path(args.out) if args.out else Path("runs") / "benchmarks" / suite.name
+    from spaformer.safety import check_output_path
+
+    check_output_path(suite_dir, "--out")  # never the current directory, the package, ... (issue 16)
     only = [n for n in (args.only or "").split(",") if n]
     command = "spaformer benchmark " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["benchmark"] else
                                                    [args.suite, *args.overrides])
     failed = 0
     if not args.report_only:
-        overrides = list(args.overrides)
+        overrides = list(run_overrides)
         data = args.data
         if data is None and suite.data:
             if not (Path(suite.data) / "meta.json").is_file():

@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from spaformer.data.importers.common import BuildSettings, parse_recompute
-from spaformer.data.record import DEFAULT_MAX_PARTS, DEFAULT_POINTS_PER_PART
-from spaformer.data.store import check_output_not_over_inputs
+from spaformer.cli.options import DEFAULT_MAX_PARTS, DEFAULT_POINTS_PER_PART, add_no_progress, comma_list
+
+if TYPE_CHECKING:  # the importers (torch, scipy, trimesh) load when a command runs, not for --help
+    from spaformer.data.importers.common import BuildSettings
 
 
 def _default_workers() -> int:
@@ -46,10 +48,12 @@ def _add_build_flags(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the per-shape build cache OUT.work/ after a successful build",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress(p)
 
 
 def _settings(args: argparse.Namespace) -> BuildSettings:
+    from spaformer.data.importers.common import BuildSettings
+
     return BuildSettings(
         out_dir=args.out,
         workers=args.workers,
@@ -61,6 +65,7 @@ def _settings(args: argparse.Namespace) -> BuildSettings:
 
 def _partnet(args: argparse.Namespace) -> int:
     from spaformer.data.importers.partnet import DEFAULT_CATEGORIES, PartNetConfig, import_partnet
+    from spaformer.data.store import check_output_not_over_inputs
 
     check_output_not_over_inputs(args.out, [args.root, args.stats])
     config = PartNetConfig(
@@ -78,6 +83,7 @@ def _partnet(args: argparse.Namespace) -> int:
 
 def _meshes(args: argparse.Namespace) -> int:
     from spaformer.data.importers.meshes import MeshFolderConfig, import_meshes, parse_split_ratios
+    from spaformer.data.store import check_output_not_over_inputs
 
     check_output_not_over_inputs(args.out, [args.root])
     ratios = parse_split_ratios(args.split_ratios) if args.split_ratios else None
@@ -95,13 +101,14 @@ def _meshes(args: argparse.Namespace) -> int:
 
 def _dgl(args: argparse.Namespace) -> int:
     from spaformer.data.importers.dgl import DGLConfig, import_dgl
+    from spaformer.data.store import check_output_not_over_inputs
 
     check_output_not_over_inputs(args.out, [args.root])
     config = DGLConfig(
         root=args.root,
         trust_pickle=args.trust_pickle,
         max_parts=args.max_parts,
-        recompute=parse_recompute(args.recompute),
+        recompute=_recompute(args.recompute),
         level=args.level,
     )
     print(import_dgl(config, args.out, overwrite=args.overwrite, progress=not args.no_progress).summary())
@@ -110,6 +117,7 @@ def _dgl(args: argparse.Namespace) -> int:
 
 def _spaformer(args: argparse.Namespace) -> int:
     from spaformer.data.importers.spaformer_h5 import SpaformerH5Config, import_spaformer_h5
+    from spaformer.data.store import check_output_not_over_inputs
 
     check_output_not_over_inputs(args.out, [args.h5, args.splits, args.orders, args.index])
     config = SpaformerH5Config(
@@ -119,11 +127,17 @@ def _spaformer(args: argparse.Namespace) -> int:
         index=args.index,
         trust_pickle=args.trust_pickle,
         max_parts=args.max_parts,
-        recompute=parse_recompute(args.recompute),
+        recompute=_recompute(args.recompute),
     )
     result = import_spaformer_h5(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
     print(result.summary())
     return 0
+
+
+def _recompute(text: str) -> tuple[str, ...]:
+    from spaformer.data.importers.common import parse_recompute
+
+    return parse_recompute(text)
 
 
 def _add_legacy_flags(p: argparse.ArgumentParser) -> None:
@@ -143,7 +157,7 @@ def _add_legacy_flags(p: argparse.ArgumentParser) -> None:
         help="comma-separated fields to recompute instead of keeping the source's: groups, sym, contacts",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress(p)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -165,7 +179,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="STATS_DIR",
         help="PartNet's stats/ folder (after_merging_label_ids/, train_val_test_split/)",
     )
-    p.add_argument("--categories", nargs="+", metavar="CAT", help="categories to build (default: the 21)")
+    p.add_argument("--categories", type=comma_list, metavar="CAT[,CAT...]",
+                   help="comma-separated categories to build, e.g. Chair,Table (default: the 21)")
     p.add_argument(
         "--keep-unsplit",
         action="store_true",
@@ -181,7 +196,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "in their assembled pose; optional order.txt per object. Category: --category or the "
         "object folder's parent folder name. Splits: all in test, or --split-ratios.",
     )
-    p.add_argument("root", type=Path, metavar="DIR")
+    p.add_argument("root", type=Path, metavar="DIR",
+                   help="folder of object folders (or of category folders of object folders)")
     p.add_argument("--category", help="category of every object (default: the parent folder's name)")
     p.add_argument(
         "--split-ratios",
@@ -198,7 +214,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "dicts: needs --trust-pickle) and DIR/contact_points/. Keeps the source's frames, "
         "poses, groups, flags and contacts.",
     )
-    p.add_argument("root", type=Path, metavar="DIR")
+    p.add_argument("root", type=Path, metavar="DIR",
+                   help="the DGL data folder (<Cat>.<split>.npy, shape_data/, contact_points/)")
     p.add_argument(
         "--level",
         type=int,
@@ -214,7 +231,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "shape_ids_2_index.pkl with --trust-pickle), split lists and order files. Keeps "
         "the source's frames, poses, groups, flags, contacts and orders.",
     )
-    p.add_argument("h5", type=Path, metavar="H5")
+    p.add_argument("h5", type=Path, metavar="H5", help="the published shapes_all.hdf5")
     p.add_argument(
         "--splits", required=True, type=Path, metavar="DIR", help="folder of <Cat>.<split>.npy lists"
     )

@@ -7,23 +7,18 @@ import sys
 import time
 from pathlib import Path
 
-from tqdm import tqdm
+from spaformer.cli.options import DEFAULT_MAX_PARTS, SHAPEASSEMBLY_CATEGORIES, add_no_progress
 
-from spaformer.data.importers.shapeassembly.importer import (
-    CATEGORIES,
-    REPORT_NAME,
-    ImportConfig,
-    import_shapeassembly,
-)
-from spaformer.data.record import DEFAULT_MAX_PARTS
+REPORT_NAME = "report.json"  # mirrors spaformer.data.importers.shapeassembly.importer.REPORT_NAME
 
 
 def _categories(text: str) -> tuple[str, ...]:
-    aliases = {k: k for k in CATEGORIES} | {v.lower(): k for k, v in CATEGORIES.items()}
+    cats = SHAPEASSEMBLY_CATEGORIES
+    aliases = {k: k for k in cats} | {v.lower(): k for k, v in cats.items()}
     out = []
     for word in (w.strip().lower() for w in text.split(",") if w.strip()):
         if word not in aliases:
-            raise argparse.ArgumentTypeError(f"unknown category {word!r} (known: {', '.join(CATEGORIES)})")
+            raise argparse.ArgumentTypeError(f"unknown category {word!r} (known: {', '.join(cats)})")
         out.append(aliases[word])
     if not out:
         raise argparse.ArgumentTypeError("no category given")
@@ -47,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--partnet-splits", type=Path, metavar="STATS_DIR",
                    help="PartNet's stats/ (or stats/train_val_test_split/) folder: official train/val/test "
                         "splits by anno_id, instead of ShapeAssembly's")
-    p.add_argument("--categories", type=_categories, default=tuple(CATEGORIES),
+    p.add_argument("--categories", type=_categories, default=tuple(SHAPEASSEMBLY_CATEGORIES),
                    help="comma-separated subset of chair,table,storage (default: all)")
     p.add_argument("--points", type=int, default=1000, help="points per part (default 1000)")
     p.add_argument("--max-parts", type=int, default=DEFAULT_MAX_PARTS,
@@ -58,11 +53,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--bevel", type=float, default=0.0, metavar="W",
                    help="chamfer the box edges by W (program units; at most 1/4 of the smallest side)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from spaformer.data.importers.shapeassembly.importer import ImportConfig, import_shapeassembly
+    from spaformer.progress import progress_bar
+
     config = ImportConfig(categories=args.categories, n_points=args.points, max_parts=args.max_parts,
                           bevel=args.bevel, limit=args.limit, workers=args.workers)
     splits_dir = args.splits
@@ -73,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         if not splits_dir.is_dir():
             raise FileNotFoundError(f"no --splits or --partnet-splits given and the default {splits_dir} "
                                     f"does not exist")
-    bar = tqdm(desc="shapeassembly", unit="program", disable=args.no_progress, file=sys.stderr)
+    bar = progress_bar(desc="shapeassembly", unit="program", disable=args.no_progress)
     start = time.perf_counter()
     try:
         result = import_shapeassembly(

@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from spaformer.data.store import AssemblyStore, DatasetFormatError, open_dataset
-from spaformer.data.synthetic.builder import build_synthetic_dataset, default_workers
-from spaformer.data.synthetic.categories import parse_categories
-from spaformer.data.synthetic.presets import PRESETS, configure, default_dataset_dir
-from spaformer.data.synthetic.stats import dataset_statistics, format_statistics
+from spaformer.cli.options import SYNTH_PRESETS, add_no_progress
+
+if TYPE_CHECKING:  # the data code (torch, scipy) loads when a command runs, not for --help
+    from spaformer.data.store import AssemblyStore
 
 DEFAULT_VIEWS = "20,-60;20,30;75,-90"
 
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "A custom size is the preset with the given overrides.",
     )
     p.add_argument(
-        "--preset", default="quickstart", help=f"one of {', '.join(PRESETS)} (default: quickstart)"
+        "--preset", default="quickstart", help=f"one of {', '.join(SYNTH_PRESETS)} (default: quickstart)"
     )
     p.add_argument(
         "--out",
@@ -43,8 +43,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--shapes", type=int, default=None, help="total number of shapes (default: the preset's)")
     p.add_argument("--categories", default=None, help="comma-separated categories (default: all 21)")
     p.add_argument("--points", type=int, default=None, help="points per part (default: the preset's)")
+    p.add_argument(
+        "--flatpack-share",
+        type=float,
+        default=None,
+        help="share (0..1) of Chair, Table, StorageFurniture and Bed shapes built with flat-pack "
+        "decompositions (default: the preset's; 0 except for the flatpack preset)",
+    )
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
+    add_no_progress(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no statistics")
     p.set_defaults(func=run_synth)
 
@@ -64,7 +72,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "part, from several views.",
     )
     p.add_argument("dir", type=Path, help="dataset directory")
-    p.add_argument("--shape", required=True, help="shape id (e.g. chair_000003) or index in the dataset")
+    p.add_argument("--shape", required=True,
+                   help="shape id (e.g. chair_000003), or #N for the N-th shape of the dataset (from 0); "
+                        "a number that is no shape id is read as an index, and the output says so")
     p.add_argument("--out", type=Path, required=True, help="PNG file to write")
     p.add_argument(
         "--views",
@@ -88,6 +98,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _open(path: Path) -> AssemblyStore:
     """Open a dataset; a format error comes out as one line naming the directory."""
+    from spaformer.data.store import DatasetFormatError, open_dataset
+
     try:
         return open_dataset(path)
     except DatasetFormatError as e:
@@ -95,8 +107,17 @@ def _open(path: Path) -> AssemblyStore:
 
 
 def run_synth(args: argparse.Namespace) -> int:
+    from spaformer.data.synthetic.builder import build_synthetic_dataset, default_workers
+    from spaformer.data.synthetic.presets import configure, default_dataset_dir
+    from spaformer.data.synthetic.stats import dataset_statistics, format_statistics
+
     config = configure(
-        args.preset, shapes=args.shapes, categories=args.categories, points=args.points, seed=args.seed
+        args.preset,
+        shapes=args.shapes,
+        categories=args.categories,
+        points=args.points,
+        seed=args.seed,
+        flatpack_share=args.flatpack_share,
     )
     out = args.out
     if out is None:
@@ -108,9 +129,12 @@ def run_synth(args: argparse.Namespace) -> int:
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    from spaformer.safety import check_parallelism
+
+    check_parallelism(workers, "--workers")
     start = time.perf_counter()
     path = build_synthetic_dataset(
-        config, out, workers=workers, overwrite=args.overwrite, progress=not args.quiet
+        config, out, workers=workers, overwrite=args.overwrite, progress=not (args.quiet or args.no_progress)
     )
     elapsed = time.perf_counter() - start
     size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
@@ -126,20 +150,30 @@ def run_synth(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from spaformer.data.synthetic.stats import dataset_statistics, format_statistics
+
     store = _open(args.dir)
     print(format_statistics(dataset_statistics(store)))
     return 0
 
 
-def _resolve_shape(store: AssemblyStore, text: str) -> int:
-    if text.lstrip("-").isdigit():
-        idx = int(text)
-        if not -len(store) <= idx < len(store):
-            raise ValueError(
-                f"--shape {text}: index out of range for the {len(store)} shapes of {store.root}"
-            )
-        return idx % len(store)
-    return store.index_of(text)
+def resolve_shape(store: AssemblyStore, text: str) -> tuple[int, str]:
+    """``--shape``: a shape id first; ``#N`` (or a number that is no id) is the N-th shape (negative
+    from the end). Returns ``(index, how)``, ``how`` saying which reading was used."""
+    text = text.strip()
+    if not text.startswith("#"):
+        try:
+            return store.index_of(text), f"id {text!r}"
+        except KeyError:
+            pass
+    number = text[1:] if text.startswith("#") else text
+    if not number.lstrip("-").isdigit():
+        raise KeyError(f"--shape {text}: {store.root} has no shape with this id (give an id or #N for an index)")
+    idx = int(number)
+    if not -len(store) <= idx < len(store):
+        raise ValueError(f"--shape {text}: index out of range for the {len(store)} shapes of {store.root}")
+    how = f"index {idx}" + ("" if text.startswith("#") else f" (no shape has id {text!r}; #{idx} says index)")
+    return idx % len(store), how
 
 
 def parse_views(text: str) -> tuple[tuple[float, float], ...]:
@@ -163,14 +197,16 @@ def run_show(args: argparse.Namespace) -> int:
 
     store = _open(args.dir)
     views = parse_views(args.views)
-    asm = store[_resolve_shape(store, args.shape)]
+    idx, how = resolve_shape(store, args.shape)
+    asm = store[idx]
     title = f"{asm.shape_id} ({asm.category}, {asm.num_parts} parts)"
     path = render_assembly(asm.assembled_points(), args.out, views=views, title=title)
-    print(f"wrote {path}: {title}")
+    print(f"wrote {path}: {title}; --shape read as {how}")
     return 0
 
 
 def run_sheet(args: argparse.Namespace) -> int:
+    from spaformer.data.synthetic.categories import parse_categories
     from spaformer.viz.render import contact_sheet
 
     store = _open(args.dir)

@@ -20,23 +20,18 @@ import json
 import shutil
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import torch
+from spaformer.cli.options import add_device
+from spaformer.engine.weights import DEFAULT_WEIGHTS  # light: no torch
 
-from spaformer.engine.assemble import (
-    Assembler,
-    AssemblyResult,
-    PartInput,
-    load,
-    parse_order,
-    read_part,
-    sample_part,
-)
-from spaformer.engine.weights import DEFAULT_WEIGHTS
-from spaformer.geometry.rotation import geodesic_angle, quat_to_matrix, random_quaternions
+if TYPE_CHECKING:  # the engine (torch) is imported when the demo runs, not for --help
+    import numpy as np
+
+    from spaformer.engine.assemble import Assembler, AssemblyResult
 
 DEMO_DIR = "assets/demo"
+DEFAULT_OUT = Path("runs") / "demo"  # runs/ holds every command's outputs (and is git-ignored in a clone)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +45,8 @@ class DemoObject:
     parts: tuple[str, ...]
 
     def order(self) -> np.ndarray:
+        from spaformer.engine.assemble import parse_order
+
         return parse_order((self.folder / "order.txt").read_text(), len(self.parts), str(self.folder / "order.txt"))
 
 
@@ -89,12 +86,18 @@ def select_objects(names: str | None) -> list[DemoObject]:
 
 def random_motion(rng: np.random.Generator, shift: float) -> tuple[np.ndarray, np.ndarray]:
     """A uniform random rotation (3, 3) and a N(0, shift^2)-per-axis translation (3,)."""
+    import torch
+
+    from spaformer.geometry.rotation import quat_to_matrix, random_quaternions
+
     gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
     r = quat_to_matrix(random_quaternions(1, generator=gen, dtype=torch.float64))[0].numpy()
     return r, rng.normal(0.0, shift, 3)
 
 
 def _extent(parts: list[np.ndarray]) -> float:
+    import numpy as np
+
     pts = np.concatenate(parts)
     return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
 
@@ -106,7 +109,12 @@ def run_object(asm: Assembler, obj: DemoObject, out: Path, seed: int) -> DemoRow
     moved by the same random motion. The moved points (``inputs/<name>/partNN.npy``, what the model
     sees) are assembled; the given points are assembled with ``ground_truth=True`` for the scores.
     """
+    import numpy as np
+    import torch
     import trimesh
+
+    from spaformer.engine.assemble import PartInput, read_part, sample_part
+    from spaformer.geometry.rotation import geodesic_angle
 
     given = [read_part(obj.folder / f) for f in obj.parts]
     order = obj.order()
@@ -147,7 +155,7 @@ def write_index(path: Path, rows: list[DemoRow], weights: str) -> None:
         name = html.escape(r.obj.name)
         cells.append(
             f"<tr><td><a href='{name}/viewer.html'>{name}</a></td><td>{html.escape(r.obj.kind)}</td>"
-            f"<td>{r.result.num_parts}</td><td>{'n/a' if pa is None else f'{100 * pa:.0f}%'}</td>"
+            f"<td>{r.result.num_parts}</td><td>{'n/a' if pa is None else f'{100 * pa:.1f}%'}</td>"
             f"<td><a href='{name}/viewer.html'><img src='{name}/assembled.png' height='160'></a></td></tr>")
     path.write_text(
         "<!doctype html><html><head><meta charset='utf-8'><title>spaformer demo</title>"
@@ -166,13 +174,13 @@ def register(subparsers) -> None:
         description="Assemble a few built-in synthetic shapes and real IKEA furniture models, each part "
                     "first moved by a random rigid motion, and write their viewer pages and an index page.",
     )
-    p.add_argument("--out", type=Path, default=Path("spaformer-demo"),
-                   help="output directory (default: ./spaformer-demo)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"output directory (default: ./{DEFAULT_OUT}, in the current directory)")
     p.add_argument("--weights", default=DEFAULT_WEIGHTS,
                    help=f"name of shipped weights or a checkpoint path (default: {DEFAULT_WEIGHTS})")
     p.add_argument("--objects", default=None, help="comma-separated demo objects to run (default: all)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random part motions and the sampling")
-    p.add_argument("--device", default="cpu", help="cpu, cuda, or auto")
+    add_device(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out directory")
     p.set_defaults(func=run)
 
@@ -191,9 +199,20 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     if out.exists() and not args.overwrite:
         raise FileExistsError(f"{out}: already exists (pass --overwrite to replace it)")
+    from spaformer.engine.assemble import load
+
     objects = select_objects(args.objects)
+    from spaformer import safety
+
+    demo_kind = safety.Kind("demo", ("index.html", "inputs", "*.tmp", "*.old", *(o.name for o in demo_objects())),
+                            legacy_file="index.html")
+    safety.check_output_path(out, "--out")
+    if out.exists() and not safety.is_empty_dir(out) and not safety.owns(out, demo_kind):
+        raise safety.UnsafeOutputError(f"--out {out}: refusing to write into it: "
+                                       f"{safety.why_not_owned(out, demo_kind)}; choose a new or empty directory")
     asm = load(args.weights, device=args.device)
     out.mkdir(parents=True, exist_ok=True)  # --overwrite replaces only what the demo writes
+    safety.write_marker(out, demo_kind, "spaformer demo")
     rows: list[DemoRow] = []
     for obj in objects:
         rows.append(run_object(asm, obj, out, args.seed))

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from spaformer.cli.options import add_device, add_no_progress
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -26,6 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue an interrupted quickstart run")
     p.add_argument("--render", type=int, default=3, metavar="N",
                    help="render the N best and N worst test shapes (default 3; 0: none)")
+    add_device(p, "training and evaluation")
+    add_no_progress(p)
     p.set_defaults(func=run)
 
 
@@ -38,10 +42,16 @@ def run(args: argparse.Namespace) -> int:
     data_dir = Path(args.data) if args.data else default_dataset_dir()
     if not args.data:
         ensure_quickstart_dataset(data_dir)
-    cfg = load_config("quickstart", [*args.overrides, f"data.path={data_dir}", f"train.out_dir={args.run_dir}"])
+    from spaformer.cli.train import cli_overrides
+
+    cfg = load_config("quickstart", [*cli_overrides(args), *args.overrides, f"data.path={data_dir}",
+                                     f"train.out_dir={args.run_dir}"])
+    if Path(args.run_dir).exists() and not args.resume:
+        print(f"replacing the earlier quickstart run in {args.run_dir} (pass --resume to continue it instead)")
     result = Trainer(cfg, resume=args.resume, overwrite=not args.resume).fit()
     checkpoint = result.best_checkpoint or result.last_checkpoint
-    report_dir = evaluate_run(checkpoint, data_dir, split=cfg.data.test_split, render=args.render)
+    report_dir = evaluate_run(checkpoint, data_dir, split=cfg.data.test_split, render=args.render,
+                              device=cfg.train.device, progress=cfg.train.progress)
     print(f"\nrun directory:   {result.run_dir}")
     print(f"checkpoint:      {checkpoint}")
     print(f"training curves: {result.run_dir / 'curves.png'}")

@@ -6,6 +6,12 @@ and ``spaformer demo`` work right after install with no training. :func:`export_
 one from a trained checkpoint: it copies the weights and keeps only the metadata that describes the
 model (name, config, epoch, step, metrics, versions, the data's points per part), with no training
 history and no machine-specific paths.
+
+Everything here is generic over the folders of ``spaformer/assets/weights/``: a new shipped
+checkpoint (e.g. ``general``) is a new folder, found by name everywhere a checkpoint is taken
+(``assemble``, ``evaluate``, ``demo --weights``, ``spaformer.load``), listed by ``spaformer weights``
+and :func:`list_pretrained`. This module imports no torch (``spaformer weights`` stays fast);
+the checkpoint reader is imported where a checkpoint is read.
 """
 
 from __future__ import annotations
@@ -13,11 +19,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
-
-from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
 
 WEIGHTS_DIR = "assets/weights"
 DEFAULT_WEIGHTS = "quickstart"
@@ -27,11 +32,17 @@ KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versio
 PATH_FIELDS = {("data", "path"), ("train", "out_dir"), ("train", "resume"), ("train", "init")}
 
 
+def _checkpoint_error(msg: str) -> Exception:
+    from spaformer.engine.checkpoint import CheckpointError
+
+    return CheckpointError(msg)
+
+
 def _weights_root() -> Path:
     root = resources.files("spaformer").joinpath(WEIGHTS_DIR)
     if not isinstance(root, Path):  # a zipped install: no directory to hand to the loader
-        raise CheckpointError(f"spaformer is installed as a zip archive; its shipped weights ({root}) "
-                              f"cannot be read as a directory")
+        raise _checkpoint_error(f"spaformer is installed as a zip archive; its shipped weights ({root}) "
+                                f"cannot be read as a directory")
     return root
 
 
@@ -48,10 +59,10 @@ def shipped_checkpoint(name: str = DEFAULT_WEIGHTS) -> Path:
     names = shipped_names()
     if name not in names:
         have = ", ".join(names) if names else "none: this install has no spaformer/assets/weights"
-        raise CheckpointError(f"unknown shipped weights {name!r} (shipped: {have})")
+        raise _checkpoint_error(f"unknown shipped weights {name!r} (shipped: {have})")
     d = _weights_root() / name
     if not (d / "model.safetensors").is_file():
-        raise CheckpointError(f"{d}: shipped weights {name!r} lack model.safetensors (a broken install)")
+        raise _checkpoint_error(f"{d}: shipped weights {name!r} lack model.safetensors (a broken install)")
     return d
 
 
@@ -67,8 +78,93 @@ def resolve_weights(spec: str | os.PathLike) -> Path:
     if str(spec) in names:
         return shipped_checkpoint(str(spec))
     shipped = ", ".join(names) if names else "none installed"
-    raise CheckpointError(f"{spec}: no such checkpoint or run directory, nor the name of shipped weights "
-                          f"(shipped: {shipped})")
+    raise _checkpoint_error(f"{spec}: no such checkpoint or run directory, nor the name of shipped weights "
+                            f"(shipped: {shipped})")
+
+
+def shipped_name(path: str | os.PathLike) -> str | None:
+    """The name of the shipped checkpoint that ``path`` is (or lies in), else None.
+
+    Callers use it to keep outputs out of the installed package (e.g. evaluate's report directory).
+    """
+    try:
+        root = _weights_root().resolve()
+        p = Path(path).resolve()
+    except (OSError, ValueError):
+        return None
+    if p.is_file():
+        p = p.parent
+    if p.parent == root and (p / "checkpoint.json").is_file():
+        return p.name
+    return None
+
+
+@dataclass(frozen=True)
+class ModelCard:
+    """What a shipped checkpoint is: its model, training data, updates and recorded metrics.
+
+    Read from its ``checkpoint.json`` only (no weights are loaded). ``metrics`` are the numbers the
+    checkpoint records (for the quickstart weights: its validation split after the last epoch, see
+    ``note``); ``data`` describes the training data (generator, its config, shape count, points per
+    part) as far as it was recorded.
+    """
+
+    name: str
+    path: Path
+    model: str
+    model_config: dict[str, Any]
+    epoch: int | None
+    updates: int | None
+    data: dict[str, Any]
+    metrics: dict[str, float]
+    note: str | None
+    versions: dict[str, str]
+
+    def summary(self) -> str:
+        """A few lines for ``spaformer weights``: name, model, data, updates, metrics, note."""
+        cfg = self.model_config
+        size = ", ".join(f"{k} {cfg[k]}" for k in ("generator", "d_model", "num_layers", "max_parts") if k in cfg)
+        data = self.data
+        synth = data.get("synth_config") or {}
+        parts = []
+        if data.get("generator"):
+            parts.append(str(data["generator"]) + (f" preset {synth['name']!r}" if synth.get("name") else "")
+                         + (f" seed {synth['seed']}" if "seed" in synth else ""))
+        if "num_shapes" in data:
+            parts.append(f"{data['num_shapes']} shapes")
+        if synth.get("categories"):
+            parts.append(f"{len(synth['categories'])} categories")
+        if "points_per_part" in data:
+            parts.append(f"{data['points_per_part']} points per part")
+        metrics = "  ".join(f"{k} {v:.2f}" for k, v in sorted(self.metrics.items()))
+        lines = [f"{self.name}: {self.model} ({size})",
+                 f"  data:    {', '.join(parts) or 'not recorded'}",
+                 f"  updates: {self.updates if self.updates is not None else '?'} "
+                 f"(epoch {self.epoch if self.epoch is not None else '?'})",
+                 f"  metrics: {metrics or 'none recorded'}"]
+        if self.note:
+            lines.append(f"  note:    {self.note}")
+        lines.append(f"  path:    {self.path}")
+        return "\n".join(lines)
+
+
+def model_card(name: str) -> ModelCard:
+    """The :class:`ModelCard` of the shipped checkpoint ``name`` (CheckpointError if unknown or unreadable)."""
+    d = shipped_checkpoint(name)
+    try:
+        meta = json.loads((d / "checkpoint.json").read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise _checkpoint_error(f"{d / 'checkpoint.json'}: unreadable ({e})") from e
+    model = meta.get("model") if isinstance(meta.get("model"), dict) else {}
+    metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
+    return ModelCard(name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
+                     epoch=meta.get("epoch"), updates=meta.get("step"), data=dict(meta.get("data") or {}),
+                     metrics=metrics, note=meta.get("note"), versions=dict(meta.get("versions") or {}))
+
+
+def list_pretrained() -> list[ModelCard]:
+    """The model cards of every shipped checkpoint, sorted by name (``spaformer.list_pretrained()``)."""
+    return [model_card(n) for n in shipped_names()]
 
 
 def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any]:
@@ -77,10 +173,10 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
     data = meta.get("data", {})
     n = data.get("points_per_part")
     if not isinstance(n, int) or n < 1:
-        raise CheckpointError("the checkpoint does not record its data's points_per_part; a shipped "
-                              "checkpoint must (spaformer assemble reads it)")
+        raise _checkpoint_error("the checkpoint does not record its data's points_per_part; a shipped "
+                                "checkpoint must (spaformer assemble reads it)")
     out["data"] = {"points_per_part": n}
-    for key in ("num_shapes",):
+    for key in ("num_shapes", "inputs"):  # inputs: how the model reads its parts (evaluate, assemble)
         if key in data:
             out["data"][key] = data[key]
     source = data.get("meta_source", {})
@@ -101,6 +197,8 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
 def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str | None = None,
                       overwrite: bool = False) -> Path:
     """Copy a trained checkpoint's weights and its :func:`shipped_meta` into ``dst`` (a new directory)."""
+    from spaformer.engine.checkpoint import read_checkpoint_meta
+
     d, meta = read_checkpoint_meta(src)
     out = Path(dst)
     if out.exists() and not overwrite:
@@ -111,5 +209,5 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     return out
 
 
-__all__ = ["DEFAULT_WEIGHTS", "export_checkpoint", "resolve_weights", "shipped_checkpoint", "shipped_meta",
-           "shipped_names"]
+__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "list_pretrained", "model_card", "resolve_weights",
+           "shipped_checkpoint", "shipped_meta", "shipped_name", "shipped_names"]
