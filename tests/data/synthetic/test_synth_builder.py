@@ -1,8 +1,10 @@
-"""Building and writing the synthetic dataset: determinism, splits, the quickstart helper."""
+"""Building and writing the synthetic dataset: determinism, splits, the quickstart helper, and the
+classic shapes unchanged by the flat-pack generators."""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -10,7 +12,7 @@ import numpy as np
 import pytest
 
 from spaformer.data.store import DatasetExistsError, DatasetFormatError, open_dataset
-from spaformer.data.synthetic import builder, presets
+from spaformer.data.synthetic import CATEGORIES, builder, generate_parts, presets
 from spaformer.data.synthetic.builder import (
     ShapeTask,
     assign_splits,
@@ -132,3 +134,47 @@ def test_ensure_quickstart_dataset_uses_the_default_dir(tmp_path, monkeypatch):
 def test_bad_worker_count():
     with pytest.raises(ValueError, match="workers"):
         list(builder.iter_shapes([ShapeTask("Mug", 0, 0, 8)] * 2, workers=0))
+
+
+# sha256 of the part meshes (labels, keys, vertices rounded to 1e-6, faces) of the first 10 shapes
+# of every category, seed 0, measured at commit 17f709f, before the flat-pack generators existed:
+# the `tiny`, `quickstart` and `full` sets (their shipped weights and README numbers) are made of
+# exactly these shapes.
+CLASSIC_DIGEST = "44f5562478e9f567c0762b976539e9164a76c3888e359c15121cb527156f3d5a"
+
+
+def _digest(flatpack_share: float) -> str:
+    h = hashlib.sha256()
+    for c in CATEGORIES:
+        for k in range(10):
+            for p in generate_parts(c, k, seed=0, flatpack_share=flatpack_share):
+                h.update(f"{p.label}|{p.key}|".encode())
+                h.update((np.round(p.mesh.vertices, 6) + 0.0).astype("<f8").tobytes())  # + 0.0: no -0.0
+                h.update(p.mesh.faces.astype("<i8").tobytes())
+    return h.hexdigest()
+
+
+def test_classic_shapes_are_unchanged():
+    assert _digest(0.0) == CLASSIC_DIGEST
+    assert _digest(0.5) != CLASSIC_DIGEST
+
+
+FLAT = SynthConfig(
+    "flat", num_shapes=4, points_per_part=32, proportions="uniform", categories=("Chair", "StorageFurniture"),
+    flatpack_share=1.0,
+)
+
+
+def test_flatpack_build_same_bytes_whatever_the_workers(tmp_path):
+    a = build_synthetic_dataset(FLAT, tmp_path / "a", workers=1, progress=False)
+    b = build_synthetic_dataset(FLAT, tmp_path / "b", workers=2, progress=False)
+    fa, fb = _files(a), _files(b)
+    assert fa.keys() == fb.keys() and all(fa[k] == fb[k] for k in fa)
+    source = json.loads((a / "meta.json").read_text())["source"]
+    assert source["flatpack_version"] == builder.FLATPACK_VERSION and source["config"]["flatpack_share"] == 1.0
+    classic = build_synthetic_dataset(
+        dataclasses.replace(FLAT, flatpack_share=0.0), tmp_path / "c", workers=1, progress=False
+    )
+    source = json.loads((classic / "meta.json").read_text())["source"]
+    assert "flatpack_version" not in source and "flatpack_share" not in source["config"]
+    assert _files(classic)["points.npy"] != fa["points.npy"]

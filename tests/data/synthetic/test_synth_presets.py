@@ -110,3 +110,35 @@ def test_default_dataset_dir(monkeypatch, tmp_path):
     assert default_dataset_dir() == tmp_path / "elsewhere"
     monkeypatch.setenv("SPAFORMER_DATA", "rel/dir")
     assert default_dataset_dir() == Path.cwd() / "rel" / "dir"
+
+
+def test_flatpack_preset_is_furniture_heavy():
+    cfg = get_preset("flatpack")
+    assert cfg.category_counts() == {"Chair": 1800, "Table": 1800, "StorageFurniture": 1800, "Bed": 600}
+    assert (cfg.num_shapes, cfg.points_per_part, cfg.flatpack_share) == (6000, 1000, 0.75)
+    assert cfg.to_json()["flatpack_share"] == 0.75
+    assert configure("quickstart", flatpack_share=0.5).flatpack_share == 0.5
+    assert configure("flatpack", categories="bed").category_counts() == {"Bed": 600}
+
+
+def test_older_presets_record_the_same_config():
+    """meta.json of the presets that existed before the flat-pack share records the same fields as
+    then (the share at its default 0 is left out), so their builds keep their bytes."""
+    old = ["name", "num_shapes", "points_per_part", "proportions", "min_per_category", "categories", "seed",
+           "split_fractions"]
+    for name in ("tiny", "quickstart", "full"):
+        assert list(get_preset(name).to_json()) == old, name
+        assert get_preset(name).flatpack_share == 0.0
+    assert get_preset("quickstart").to_json() == {
+        "name": "quickstart", "num_shapes": 2000, "points_per_part": 256, "proportions": "paper",
+        "min_per_category": 30, "categories": list(CATEGORIES), "seed": 0, "split_fractions": [0.7, 0.1, 0.2],
+    }
+
+
+def test_flatpack_options_are_checked():
+    with pytest.raises(ValueError, match="flatpack share must be in"):
+        configure("quickstart", flatpack_share=1.5)
+    with pytest.raises(ValueError, match="'Mug' is not in the flatpack preset"):
+        configure("flatpack", categories="Mug")
+    with pytest.raises(ValueError, match="'Mug' has no weight in the 'flatpack' proportions"):
+        SynthConfig("x", 10, 8, proportions="flatpack", categories=("Chair", "Mug"))

@@ -1,8 +1,13 @@
 """Turn generated part meshes into records and write the synthetic dataset.
 
 Determinism: shape k of category c is generated from the random stream ``(seed, c, k, 0)`` and
-its points are sampled from ``(seed, c, k, 1 + attempt)``, so a shape's bytes depend neither on
-the number of worker processes nor on which other shapes are built. Workers compute with one torch
+its points are sampled from ``(seed, c, k, 1 + attempt)``. A build with a flat-pack share
+(``SynthConfig.flatpack_share`` > 0) draws every shape, flat-pack or classic, from the stream
+``(seed, c, k, 0, 1)`` instead: its first number picks the style (flat-pack when below the share,
+for the categories of ``FLATPACK_GENERATORS``), the rest builds the shape, so such a build never
+repeats a shape of a build without a share (no shape of the ``full`` test split reappears in a
+flat-pack training split). Either way a shape's bytes depend neither on the number of worker
+processes nor on which other shapes are built. Workers compute with one torch
 thread (as the single-process path does), and results are written in shape order.
 
 Contacts: the meshes of joined parts touch or overlap, but a sparse sample can miss a small joint.
@@ -25,12 +30,21 @@ from tqdm import tqdm
 
 from spaformer.data.record import Assembly, BuildConfig, build_assembly
 from spaformer.data.store import SPLIT_NAMES, prepare_output_dir, write_dataset
-from spaformer.data.synthetic.categories import CATEGORIES, GENERATORS, category_index, shape_id
+from spaformer.data.synthetic.categories import (
+    CATEGORIES,
+    FLATPACK_GENERATORS,
+    GENERATORS,
+    category_index,
+    shape_id,
+)
 from spaformer.data.synthetic.parts import Part, ambiguous_copies
 from spaformer.data.synthetic.presets import SynthConfig
 from spaformer.geometry.frames import sample_mesh_points
+from spaformer.progress import progress_bar
 
 GENERATOR_VERSION = 1
+FLATPACK_VERSION = 1  # recorded in meta.json only for builds with a flat-pack share
+FLATPACK_STREAM = 1
 MAX_PARTS = 20
 MIN_PARTS = 2
 GENERATE_ATTEMPTS = 100
@@ -39,22 +53,37 @@ CONTACT_ATTEMPTS = 4
 
 @dataclass(frozen=True)
 class ShapeTask:
-    """One shape to build: the ``index``-th shape of ``category`` with ``n_points`` per part."""
+    """One shape to build: the ``index``-th shape of ``category`` with ``n_points`` per part;
+    ``flatpack_share``: see :func:`generate_parts`."""
 
     category: str
     index: int
     seed: int
     n_points: int
+    flatpack_share: float = 0.0
 
 
-def generate_parts(category: str, index: int, seed: int = 0) -> list[Part]:
+def generate_parts(category: str, index: int, seed: int = 0, flatpack_share: float = 0.0) -> list[Part]:
     """The part meshes of shape ``index`` of ``category`` (2..20 parts), deterministic in
-    (seed, category, index). A draw outside the part-count range, or one that repeats a part whose
-    canonical frame is ambiguous (:func:`~spaformer.data.synthetic.parts.ambiguous_copies`: its
-    copies could land in different geometric groups), is redrawn from the same stream."""
+    (seed, category, index, whether ``flatpack_share`` is 0). A draw outside the part-count range,
+    or one that repeats a part whose canonical frame is ambiguous
+    (:func:`~spaformer.data.synthetic.parts.ambiguous_copies`: its copies could land in different
+    geometric groups), is redrawn from the same stream.
+
+    flatpack_share: 0 (the classic benchmark) or the probability that a shape of a category of
+    :data:`FLATPACK_GENERATORS` comes from its flat-pack generator (see the module docstring for
+    the streams; the shapes that are flat-pack at one share are flat-pack at every larger share).
+    """
     cat = category_index(category)  # raises ValueError naming an unknown category
+    if not 0.0 <= flatpack_share <= 1.0:
+        raise ValueError(f"flatpack_share must be in [0, 1], got {flatpack_share}")
     gen = GENERATORS[category]
-    rng = np.random.default_rng([seed, cat, index, 0])
+    if flatpack_share > 0:
+        rng = np.random.default_rng([seed, cat, index, 0, FLATPACK_STREAM])
+        if rng.random() < flatpack_share and category in FLATPACK_GENERATORS:
+            gen = FLATPACK_GENERATORS[category]
+    else:
+        rng = np.random.default_rng([seed, cat, index, 0])
     for _ in range(GENERATE_ATTEMPTS):
         parts = gen(rng)
         if MIN_PARTS <= len(parts) <= MAX_PARTS and not ambiguous_copies(parts):
@@ -74,8 +103,14 @@ def isolated_parts(asm: Assembly) -> int:
 
 def build_shape(task: ShapeTask) -> Assembly:
     """The record of one synthetic shape (see the module docstring for the contact retries)."""
+    parts = generate_parts(task.category, task.index, task.seed, task.flatpack_share)
+    return parts_to_record(parts, task)
+
+
+def parts_to_record(parts: list[Part], task: ShapeTask) -> Assembly:
+    """The record of the part meshes of ``task``'s shape: sampled from the task's streams and built
+    by :func:`~spaformer.data.record.build_assembly`, resampled while a part has no contact."""
     sid = shape_id(task.category, task.index)
-    parts = generate_parts(task.category, task.index, task.seed)
     labels = [p.label for p in parts]
     config = BuildConfig(n_points=task.n_points, max_parts=MAX_PARTS)
     cat = category_index(task.category)
@@ -106,7 +141,7 @@ def shape_tasks(config: SynthConfig) -> list[ShapeTask]:
     """All shapes of a config, grouped by category in canonical order."""
     counts = config.category_counts()
     return [
-        ShapeTask(c, k, config.seed, config.points_per_part)
+        ShapeTask(c, k, config.seed, config.points_per_part, config.flatpack_share)
         for c in CATEGORIES
         if c in counts
         for k in range(counts[c])
@@ -214,13 +249,15 @@ def build_synthetic_dataset(
         "config": config.to_json(),
         "shapes_per_category": config.category_counts(),
     }
+    if config.flatpack_share > 0:
+        source["flatpack_version"] = FLATPACK_VERSION
     shapes = iter_shapes(tasks, n_workers)
     bars: list[tqdm] = []  # made at the first shape, once the worker processes exist (no fork under threads)
 
     def _step(a: Assembly) -> None:
         if not bars:
             bars.append(
-                tqdm(total=len(tasks), desc=f"synth {config.name}", unit="shape", disable=not progress)
+                progress_bar(total=len(tasks), desc=f"synth {config.name}", unit="shape", disable=not progress)
             )
         bars[0].update(1)
         if on_shape is not None:

@@ -1,4 +1,5 @@
-"""The 21 categories of the synthetic benchmark: names, generators, paper proportions, id prefixes."""
+"""The 21 categories of the synthetic benchmark: names, generators, paper proportions, id prefixes,
+and the flat-pack generators of the furniture categories (:data:`FLATPACK_GENERATORS`)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,19 @@ from collections.abc import Callable
 
 import numpy as np
 
-from spaformer.data.synthetic import appliances, daily, furnishings, seating, storage, tables, vessels
+from spaformer.data.synthetic import (
+    appliances,
+    daily,
+    flatpack_furnishings,
+    flatpack_seating,
+    flatpack_storage,
+    flatpack_tables,
+    furnishings,
+    seating,
+    storage,
+    tables,
+    vessels,
+)
 from spaformer.data.synthetic.parts import Part
 
 Generator = Callable[[np.random.Generator], list[Part]]
@@ -37,6 +50,19 @@ GENERATORS: dict[str, Generator] = {
 }
 CATEGORIES: tuple[str, ...] = tuple(GENERATORS)
 FURNITURE: tuple[str, ...] = ("Chair", "Table", "StorageFurniture")
+
+# The decompositions of real flat-pack furniture (frames that include their legs, panels with
+# cut-outs, L and U profiles, five-board drawers, plinths): used for a share of the shapes of these
+# categories when a build asks for it (``SynthConfig.flatpack_share``).
+FLATPACK_GENERATORS: dict[str, Generator] = {
+    "Chair": flatpack_seating.chair,
+    "Table": flatpack_tables.table,
+    "StorageFurniture": flatpack_storage.storage_furniture,
+    "Bed": flatpack_furnishings.bed,
+}
+# Category weights of the `flatpack` preset: furniture only, storage as common as chairs and tables
+# (bookcases, cabinets, shelves and TV units are most of what is sold flat-packed), beds rarer.
+FLATPACK_WEIGHTS: dict[str, int] = {"Chair": 3, "Table": 3, "StorageFurniture": 3, "Bed": 1}
 
 # Test-split shape counts per category of PartNet-Assembly (the SPAFormer paper, table 1): used
 # as the category proportions of the `quickstart` and `full` presets.

@@ -5,6 +5,9 @@
   30 shapes per category, 256 points per part.
 - ``full``: about the size of PartNet-Assembly. 23,000 shapes in the paper's proportions, 1,000
   points per part (the paper's setting).
+- ``flatpack``: real flat-pack furniture's decompositions. 6,000 shapes of Chair, Table,
+  StorageFurniture and Bed (weights 3 : 3 : 3 : 1), 75 % of them from the flat-pack generators and
+  the rest classic, 1,000 points per part.
 """
 
 from __future__ import annotations
@@ -16,11 +19,21 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from spaformer.data.synthetic.categories import CATEGORIES, PAPER_TEST_COUNTS, parse_categories
+from spaformer.data.synthetic.categories import (
+    CATEGORIES,
+    FLATPACK_WEIGHTS,
+    PAPER_TEST_COUNTS,
+    parse_categories,
+)
 
 DATA_ENV = "SPAFORMER_DATA"
 DEFAULT_QUICKSTART_DIR = Path("data") / "synthetic-quickstart"
-PROPORTIONS = ("paper", "uniform")
+# Category weights by name; "uniform" weighs every category 1.
+WEIGHT_TABLES: dict[str, Mapping[str, int]] = {"paper": PAPER_TEST_COUNTS, "flatpack": FLATPACK_WEIGHTS}
+PROPORTIONS = ("paper", "uniform", "flatpack")
+# Fields added after the first release: meta.json records them only when they differ from their
+# default, so that a build of an older preset writes the same bytes as before they existed.
+LATER_FIELDS = {"flatpack_share": 0.0}
 
 
 @dataclass(frozen=True)
@@ -28,10 +41,14 @@ class SynthConfig:
     """What to build.
 
     num_shapes: total over ``categories``, allocated by ``proportions`` ("paper": the paper's
-    test-split counts; "uniform": equal) with at least ``min_per_category`` shapes each.
+    test-split counts; "uniform": equal; "flatpack": :data:`FLATPACK_WEIGHTS`, furniture only) with
+    at least ``min_per_category`` shapes each.
     points_per_part: N of every part. seed: the dataset's seed (shape k of category c always gets
     the random streams of (seed, c, k), whatever the other settings). split_fractions: train,
-    val, test shares, applied per category.
+    val, test shares, applied per category. flatpack_share: the probability that a shape of
+    Chair, Table, StorageFurniture or Bed comes from the flat-pack generators (0: the classic
+    benchmark; any share > 0 also moves every shape to other random streams, see
+    :mod:`spaformer.data.synthetic.builder`).
     """
 
     name: str
@@ -42,6 +59,7 @@ class SynthConfig:
     categories: tuple[str, ...] = CATEGORIES
     seed: int = 0
     split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2)
+    flatpack_share: float = 0.0
 
     def __post_init__(self) -> None:
         if self.proportions not in PROPORTIONS:
@@ -53,6 +71,16 @@ class SynthConfig:
             raise ValueError(f"unknown category {unknown[0]!r} (choose from {', '.join(CATEGORIES)})")
         if len(set(self.categories)) != len(self.categories):
             raise ValueError(f"categories listed twice in {self.categories}")
+        table = WEIGHT_TABLES.get(self.proportions)
+        if table is not None:
+            unweighted = [c for c in self.categories if table.get(c, 0) <= 0]
+            if unweighted:
+                raise ValueError(
+                    f"category {unweighted[0]!r} has no weight in the {self.proportions!r} proportions "
+                    f"(weighted: {', '.join(table)})"
+                )
+        if not 0.0 <= self.flatpack_share <= 1.0:
+            raise ValueError(f"flatpack share must be in [0, 1], got {self.flatpack_share}")
         if self.num_shapes < len(self.categories):
             raise ValueError(
                 f"number of shapes ({self.num_shapes}) must be at least the number of categories "
@@ -72,13 +100,18 @@ class SynthConfig:
 
     def category_counts(self) -> dict[str, int]:
         """Shapes per category (in canonical category order), summing to ``num_shapes``."""
-        weights = {c: (PAPER_TEST_COUNTS[c] if self.proportions == "paper" else 1) for c in self.categories}
+        table = WEIGHT_TABLES.get(self.proportions)
+        weights = {c: (table[c] if table is not None else 1) for c in self.categories}
         floor = min(self.min_per_category, self.num_shapes // len(self.categories))
         return allocate(self.num_shapes, weights, floor)
 
     def to_json(self) -> dict:
-        """The config as plain JSON values (recorded in the dataset's meta.json)."""
+        """The config as plain JSON values (recorded in the dataset's meta.json; the fields of
+        :data:`LATER_FIELDS` only when they differ from their default)."""
         d = dataclasses.asdict(self)
+        for name, default in LATER_FIELDS.items():
+            if d[name] == default:
+                del d[name]
         d["categories"] = list(self.categories)
         d["split_fractions"] = list(self.split_fractions)
         return d
@@ -116,6 +149,15 @@ PRESETS: dict[str, SynthConfig] = {
     "tiny": SynthConfig("tiny", num_shapes=63, points_per_part=64, proportions="uniform"),
     "quickstart": SynthConfig("quickstart", num_shapes=2000, points_per_part=256, min_per_category=30),
     "full": SynthConfig("full", num_shapes=23000, points_per_part=1000, min_per_category=30),
+    "flatpack": SynthConfig(
+        "flatpack",
+        num_shapes=6000,
+        points_per_part=1000,
+        proportions="flatpack",
+        min_per_category=30,
+        categories=tuple(FLATPACK_WEIGHTS),
+        flatpack_share=0.75,
+    ),
 }
 
 
@@ -134,6 +176,7 @@ def configure(
     categories: str | None = None,
     points: int | None = None,
     seed: int | None = None,
+    flatpack_share: float | None = None,
 ) -> SynthConfig:
     """A preset with overrides (the ``spaformer data synth`` options).
 
@@ -145,6 +188,11 @@ def configure(
     changes: dict = {}
     if categories:
         cats = parse_categories(categories)
+        outside = [c for c in cats if c not in cfg.categories]
+        if outside:
+            raise ValueError(
+                f"category {outside[0]!r} is not in the {preset} preset (it builds {', '.join(cfg.categories)})"
+            )
         if shapes is None:
             counts = cfg.category_counts()
             shapes = sum(counts[c] for c in cats)
@@ -155,6 +203,8 @@ def configure(
         changes["points_per_part"] = points
     if seed is not None:
         changes["seed"] = seed
+    if flatpack_share is not None:
+        changes["flatpack_share"] = flatpack_share
     return dataclasses.replace(cfg, **changes) if changes else cfg
 
 

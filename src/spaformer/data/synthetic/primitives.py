@@ -9,7 +9,8 @@ harmless: area-weighted sampling never picks them.
 Builders: :func:`box`, :func:`lathe` (surfaces of revolution about y, optionally a sector),
 :func:`cylinder`, :func:`frustum`, :func:`disc`, :func:`ring`, :func:`sphere`, :func:`ellipsoid`,
 :func:`torus`, :func:`tube` (a circle swept along a polyline: bent tubes, handles, headbands),
-:func:`prism` (a convex polygon extruded), and path helpers :func:`arc_points`.
+:func:`prism` (a convex polygon extruded), :func:`grid_extrusion` (an orthogonal polygon with
+holes, extruded: frames, U and L shapes, panels with cut-outs), and path helpers :func:`arc_points`.
 """
 
 from __future__ import annotations
@@ -330,3 +331,62 @@ def prism(
     fan = np.stack([np.zeros(k - 2, np.int64), idx[1:-1], idx[2:]], -1)
     faces = np.concatenate([sides, fan, fan[:, ::-1] + k])
     return Mesh(verts + np.asarray(center, dtype=np.float64), faces.astype(np.int64))
+
+
+def grid_extrusion(
+    us: Sequence[float] | np.ndarray,
+    vs: Sequence[float] | np.ndarray,
+    filled: np.ndarray,
+    depth: float,
+    axes: tuple[int, int] = (0, 1),
+    center: Vec3 = (0.0, 0.0, 0.0),
+) -> Mesh:
+    """An orthogonal polygon (a union of grid cells, holes allowed) extruded into one closed solid.
+
+    ``us`` (nu+1,) and ``vs`` (nv+1,) are increasing cell edges; ``filled`` (nu, nv) bool marks the
+    cells of the polygon: cell (i, j) spans ``[us[i], us[i+1]] x [vs[j], vs[j+1]]``. The solid spans
+    ``+- depth / 2`` along the third axis. ``axes``: the world axes that the polygon's u and v
+    coordinates run along (e.g. ``(2, 1)``: u along z, v along y, extruded along x); ``center`` is
+    added to every vertex. Only the outer surface is built (no wall between two filled cells), so a
+    U, an L, a frame or a panel with a cut-out is sampled on its real surface only.
+    """
+    u = np.asarray(us, dtype=np.float64)
+    v = np.asarray(vs, dtype=np.float64)
+    f = np.asarray(filled, dtype=bool)
+    if u.ndim != 1 or v.ndim != 1 or f.shape != (len(u) - 1, len(v) - 1):
+        raise ValueError(
+            f"grid_extrusion: filled must be (len(us) - 1, len(vs) - 1), got {f.shape} for "
+            f"{len(u)} and {len(v)} edges"
+        )
+    if (np.diff(u) <= 0).any() or (np.diff(v) <= 0).any():
+        raise ValueError("grid_extrusion: cell edges must be strictly increasing")
+    if not f.any() or depth <= 0:
+        raise ValueError("grid_extrusion: no filled cell or a depth <= 0")
+    w = 3 - axes[0] - axes[1]
+    if sorted((axes[0], axes[1], w)) != [0, 1, 2]:
+        raise ValueError(f"grid_extrusion: axes must be two different world axes, got {axes}")
+    h = depth / 2
+    quads: list[list[tuple[float, float, float]]] = []
+    nu, nv = f.shape
+
+    def empty(i: int, j: int) -> bool:
+        return not (0 <= i < nu and 0 <= j < nv and f[i, j])
+
+    for i, j in zip(*np.nonzero(f), strict=True):
+        u0, u1, v0, v1 = u[i], u[i + 1], v[j], v[j + 1]
+        quads.append([(u0, v0, h), (u1, v0, h), (u1, v1, h), (u0, v1, h)])
+        quads.append([(u0, v0, -h), (u0, v1, -h), (u1, v1, -h), (u1, v0, -h)])
+        if empty(i - 1, j):
+            quads.append([(u0, v0, -h), (u0, v0, h), (u0, v1, h), (u0, v1, -h)])
+        if empty(i + 1, j):
+            quads.append([(u1, v0, -h), (u1, v1, -h), (u1, v1, h), (u1, v0, h)])
+        if empty(i, j - 1):
+            quads.append([(u0, v0, -h), (u1, v0, -h), (u1, v0, h), (u0, v0, h)])
+        if empty(i, j + 1):
+            quads.append([(u0, v1, -h), (u0, v1, h), (u1, v1, h), (u1, v1, -h)])
+    local = np.asarray(quads, dtype=np.float64).reshape(-1, 3)
+    verts = np.empty_like(local)
+    verts[:, axes[0]], verts[:, axes[1]], verts[:, w] = local[:, 0], local[:, 1], local[:, 2]
+    base = 4 * np.arange(len(quads))[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]).astype(np.int64)
+    return Mesh(verts + np.asarray(center, dtype=np.float64), faces)
