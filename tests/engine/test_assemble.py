@@ -131,7 +131,9 @@ def test_cli_writes_every_file_atomically(checkpoint, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["assemble", str(checkpoint), *files, "--out", str(out), "--order", "1,0,2"]) == 0
     names = {p.name for p in out.iterdir()}
-    assert names == {"poses.json", "assembled.ply", "assembled.png", "steps.png", "viewer.html"}
+    assert names == {"poses.json", "assembled.ply", "assembled.png", "steps.png", "viewer.html", "parts",
+                     ".spaformer-output.json"}  # the marker: spaformer.safety; parts/: the two mesh parts
+    assert len(list((out / "parts").iterdir())) == 2
     poses = json.loads((out / "poses.json").read_text())
     assert [p["step"] for p in poses["parts"]] == [1, 0, 2] and poses["order"] == [1, 0, 2]
     assert [p["file"] for p in poses["parts"]] == files
@@ -142,7 +144,9 @@ def test_cli_writes_every_file_atomically(checkpoint, tmp_path, capsys):
     # without an order the input order is used and said so; meshes only -> a GLB too
     out2 = tmp_path / "out2"
     assert main(["assemble", str(checkpoint), *files[:2], "--out", str(out2)]) == 0
-    assert "input order 0,1" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "order (input order (default)): 0,1" in printed
+    assert "no order predictor" in printed and "'diagonal' orders" in printed  # the one-line warning
     glb = trimesh.load(out2 / "assembled.glb")
     assert len(glb.geometry) == 2
 

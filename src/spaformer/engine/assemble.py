@@ -17,7 +17,14 @@ the record's pose of part i, which maps its canonical points to the normalised *
 So the transform of part i from its file's frame to the output frame is the rigid motion
 ``z = A_i y + b_i`` with ``A_i = R(q̂_i) R(q_i)^T`` and ``b_i = -A_i C + (t̂_i - A_i t_i) / s``
 (:attr:`AssemblyResult.transforms`, 4x4). It needs no scale because the whole input is scaled by
-one factor. The default order, when none is given, is the parts in the order they were passed.
+one factor.
+
+The assembly order is one of the modes of :mod:`spaformer.engine.ordering`: ``predicted`` (the
+default when the checkpoint directory holds an ``order_predictor/``), ``input`` (the default
+otherwise, with :attr:`Assembler.order_warning` saying the model was trained on another pattern),
+``refine``, a GT pattern (with ``ground_truth``) or explicit part indices. Each part's surface
+sample is seeded by ``seed`` and the part's own data, not its position, so with ``predicted`` the
+poses do not depend on the order the parts are passed in.
 
 If the parts are given in their assembled pose (``ground_truth=True``), the record's poses are the
 ground truth and every part gets its part chamfer (the metric protocol, matched within groups).
@@ -27,7 +34,9 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,10 +45,19 @@ from typing import Any
 import numpy as np
 import torch
 
+from spaformer import safety
 from spaformer.data.importers.common import MESH_EXTENSIONS, MeshReadError, SourceFormatError, load_mesh
 from spaformer.data.loader import collate, to_sequence
 from spaformer.data.record import Assembly, BuildConfig, build_assembly, validate_order
 from spaformer.engine.checkpoint import CheckpointError, load_checkpoint
+from spaformer.engine.ordering import (
+    OrderedPredictor,
+    OrderSpec,
+    load_order_predictor,
+    order_predictor_dir,
+    parse_order_spec,
+    training_pattern,
+)
 from spaformer.engine.trainer import make_predictor, resolve_device
 from spaformer.geometry.frames import (
     DegenerateGeometryError,
@@ -73,6 +91,7 @@ def _read_cloud_file(path: Path) -> np.ndarray:
     ext = path.suffix.lower()
     try:
         if ext == ".npy":
+            safety.check_npy_size(path)  # a forged header: refused before allocating what it claims
             arr = np.load(path, allow_pickle=False)
         else:
             arr = np.loadtxt(path, ndmin=2, comments="#")
@@ -124,6 +143,16 @@ def as_part(part: Any, index: int) -> PartInput:
         return PartInput(name, (verts, np.asarray(part.faces, dtype=np.int64).reshape(-1, 3)), None)
     arr = np.asarray(part)
     return PartInput(f"part {index}", None, check_points(arr, f"part {index}"))
+
+
+def part_seed(part: PartInput, seed: int) -> list[int]:
+    """The seed of a part's surface sample: ``seed`` and a checksum of the part's own arrays, so a
+    part gets the same points wherever it stands among the inputs."""
+    arrays = part.mesh if part.mesh is not None else (part.cloud,)
+    crc = 0
+    for arr in arrays:
+        crc = zlib.crc32(np.ascontiguousarray(arr).tobytes(), crc)
+    return [int(seed) & 0xFFFFFFFF, crc]
 
 
 def sample_part(part: PartInput, n_points: int, rng: np.random.Generator) -> np.ndarray:
@@ -231,39 +260,53 @@ class AssemblyResult:
             ],
         }
 
+    def output_meshes(self) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """Each part's mesh (vertices (V, 3), faces (F, 3)) moved by its transform into the output
+        frame, or None for a point-cloud part."""
+        out: list[tuple[np.ndarray, np.ndarray] | None] = []
+        for mesh, tf in zip(self.meshes, self.transforms, strict=True):
+            out.append(None if mesh is None else (np.asarray(mesh[0]) @ tf[:3, :3].T + tf[:3, 3], np.asarray(mesh[1])))
+        return out
+
     def save(self, out_dir: str | os.PathLike, overwrite: bool = False, pictures: bool = True) -> Path:
         """Write poses.json, assembled.ply, assembled.glb (mesh inputs), assembled.png (the prediction,
         above the ground truth when it is known), steps.png and viewer.html into ``out_dir``
-        atomically (a temp dir renamed into place)."""
+        atomically (a temp dir renamed into place). An existing ``out_dir`` is replaced only with
+        ``overwrite`` and only if it is an assembly output (:func:`spaformer.safety.owns`)."""
+        from spaformer.scoring.metrics import PA_THRESHOLD
         from spaformer.viz.render import part_colors, render_assembly, render_comparison, render_steps
         from spaformer.viz.viewer import write_viewer
 
         out = Path(out_dir)
         if out.exists() and not overwrite:
             raise FileExistsError(f"{out}: already exists (pass --overwrite / overwrite=True to replace it)")
-        tmp = out.with_name(out.name + ".tmp")
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True)
+        safety.check_output_path(out, "--out")
+        safety.check_replaceable(out, safety.ASSEMBLY_DIR)
+        tmp = safety.fresh_temporary(out, safety.ASSEMBLY_DIR)
         try:
             (tmp / "poses.json").write_text(json.dumps(self.poses_json(), indent=1))
             colors = part_colors(self.num_parts)
             _write_cloud_ply(tmp / "assembled.ply", self.assembled, colors)
             if all(m is not None for m in self.meshes):
-                _write_glb(tmp / "assembled.glb", self.meshes, self.transforms, colors)
+                _write_glb(tmp / "assembled.glb", self.meshes, self.transforms, colors, self.names)
+            _write_posed_parts(tmp / PARTS_DIR, self.output_meshes(), self.names, self.sources)
+            pa = self.part_accuracy
+            correct = None if self.part_errors is None else self.part_errors < PA_THRESHOLD
+            # the object's name, and PA rounded as `spaformer assemble` prints it
+            title = f"{out.name}: {self.num_parts} parts" + (f", PA {100 * pa:.1f}%" if pa is not None else "")
             if pictures:
-                pa = self.part_accuracy
-                title = f"{self.num_parts} parts" + (f", PA {100 * pa:.0f}%" if pa is not None else "")
                 if self.gt_assembled is not None:  # prediction above the ground truth, same colours
-                    render_comparison(self.assembled, self.gt_assembled, tmp / "assembled.png", title=title)
+                    render_comparison(self.assembled, self.gt_assembled, tmp / "assembled.png", title=title,
+                                      correct=correct, names=self.names)
                 else:
                     render_assembly(self.assembled, tmp / "assembled.png", title=title)
-                render_steps(self.assembled, self.order, tmp / "steps.png", columns=min(self.num_parts, 6))
+                render_steps(self.assembled, self.order, tmp / "steps.png", columns=min(self.num_parts, 6),
+                             names=self.names, title=title)
+            metrics = None if correct is None else {"PA": 100 * pa, "SR": 100.0 * bool(correct.all())}
             write_viewer(tmp / "viewer.html", self.assembled, self.order, names=self.names,
-                         gt_parts=self.gt_assembled, errors=self.part_errors, title=out.name)
-            if out.exists():
-                shutil.rmtree(out)
-            os.replace(tmp, out)
+                         gt_parts=self.gt_assembled, errors=self.part_errors, title=title, correct=correct,
+                         metrics=metrics, meshes=self.output_meshes())
+            safety.publish(tmp, out, safety.ASSEMBLY_DIR, "spaformer assemble")
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -278,17 +321,50 @@ def _write_cloud_ply(path: Path, parts: np.ndarray, colors: np.ndarray) -> None:
     trimesh.PointCloud(pts, colors=(rgba * 255).astype(np.uint8)).export(str(path))
 
 
+PARTS_DIR = "parts"  # each mesh part in its predicted pose, parts/<name>.<ext>
+_EXPORTABLE = {".obj", ".stl", ".ply", ".off", ".glb"}  # an input's own format where trimesh writes it
+
+
+def part_stems(names: Sequence[str]) -> list[str]:
+    """File-safe, unique stems of part names: ``["leg.stl", "leg.obj", "top"]`` -> ``["leg", "leg_1",
+    "top"]`` (the extension dropped; repeats numbered by their part index)."""
+    out: list[str] = []
+    for i, name in enumerate(names):
+        stem = re.sub(r"[^A-Za-z0-9._-]+", "_", Path(name).stem).strip("._") or f"part_{i}"
+        out.append(stem if stem not in out else f"{stem}_{i}")
+    return out
+
+
+def _write_posed_parts(folder: Path, meshes: Sequence[tuple[np.ndarray, np.ndarray] | None], names: Sequence[str],
+                       sources: Sequence[str | None]) -> None:
+    """``folder/<stem>.<ext>``: every mesh part moved into the output frame (its file's format, PLY for
+    formats trimesh cannot write and for meshes given in memory); nothing when no part is a mesh."""
+    import trimesh
+
+    if all(m is None for m in meshes):
+        return
+    folder.mkdir()
+    for m, stem, src in zip(meshes, part_stems(names), sources, strict=True):
+        if m is None:
+            continue
+        ext = Path(src).suffix.lower() if src else ""
+        ext = ext if ext in _EXPORTABLE else ".ply"
+        trimesh.Trimesh(m[0], m[1], process=False).export(str(folder / f"{stem}{ext}"), file_type=ext[1:])
+
+
 def _write_glb(path: Path, meshes: Sequence[tuple[np.ndarray, np.ndarray] | None], transforms: np.ndarray,
-               colors: np.ndarray) -> None:
+               colors: np.ndarray, names: Sequence[str]) -> None:
+    """One GLB scene: part i's mesh moved by its transform, its colour, its node and mesh named after
+    the input part (:func:`part_stems`)."""
     import trimesh
 
     scene = trimesh.Scene()
-    for i, m in enumerate(meshes):
+    for i, (m, stem) in enumerate(zip(meshes, part_stems(names), strict=True)):
         assert m is not None
         mesh = trimesh.Trimesh(m[0], m[1], process=False)
         mesh.apply_transform(transforms[i])
         mesh.visual.face_colors = np.append((colors[i] * 255).astype(np.uint8), 255)
-        scene.add_geometry(mesh, node_name=f"part_{i}")
+        scene.add_geometry(mesh, node_name=stem, geom_name=stem)
     path.write_bytes(scene.export(file_type="glb"))
 
 
@@ -324,20 +400,62 @@ class Assembler:
             raise ValueError(f"points per part must be >= 1, got {n_points}")
         self.n_points = n_points if n_points is not None else _points_per_part(ck.meta, ck.path)
         self.points_source = "given" if n_points is not None else "checkpoint"
+        safety.check_points_per_part(self.n_points, "--points" if n_points is not None
+                                     else f"{ck.path / 'checkpoint.json'}: data.points_per_part")
+        from spaformer.engine.inference import checkpoint_inputs
+
+        self.inputs = checkpoint_inputs(ck.meta, ck.path)  # how the model reads its parts
+        self.pattern = training_pattern(ck.meta)
+        found = order_predictor_dir(ck.path)
+        self.order_model = load_order_predictor(found, dev) if found is not None else None
+
+    @property
+    def default_order(self) -> str:
+        """``predicted`` when the checkpoint has an order predictor, else ``input``."""
+        return "predicted" if self.order_model is not None else "input"
+
+    @property
+    def order_warning(self) -> str | None:
+        """The one-line warning of assembling in the input order by default (None with a predictor)."""
+        if self.order_model is not None:
+            return None
+        return (f"warning: {self.checkpoint} has no order predictor: assembling in the input order, but the "
+                f"model was trained on {self.pattern!r} orders; choose with --order predicted|input|refine|"
+                f"{self.pattern}|3,1,0,2 (or --order-file)")
+
+    def _order_spec(self, order: Sequence[int] | str | None, ground_truth: bool, num_parts: int
+                    ) -> tuple[OrderSpec, np.ndarray | None]:
+        if order is None:
+            return OrderSpec(self.default_order), None
+        if isinstance(order, str):
+            spec = parse_order_spec(order)
+            if spec.needs_ground_truth and not ground_truth:
+                raise ValueError(f"--order {spec.pattern}: this pattern is computed from the assembled ground "
+                                 f"truth; give the parts in their assembled pose with --gt, or use --order "
+                                 f"predicted, refine or input")
+            if spec.kind != "explicit":
+                return spec, None
+            return spec, parse_order(order, num_parts)
+        return OrderSpec("explicit", text=",".join(map(str, order))), validate_order(np.asarray(order),
+                                                                                     num_parts, "order")
 
     def assemble(
         self,
         parts: Sequence[Any],
-        order: Sequence[int] | None = None,
+        order: Sequence[int] | str | None = None,
         *,
         seed: int = 0,
         ground_truth: bool = False,
+        search: int = 1,
     ) -> AssemblyResult:
         """Assemble ``parts`` (paths, (N, 3) arrays or trimesh meshes, any pose and scale).
 
-        order: ``order[k]`` = the part assembled at step k (default: the input order). With
-        ``ground_truth`` the parts are taken as given in their assembled pose, and each gets its
-        part chamfer against it.
+        order: ``order[k]`` = the part assembled at step k, or a mode of
+        :mod:`spaformer.engine.ordering` (``"predicted"``, ``"input"``, ``"refine"``, a pattern name
+        with ``ground_truth``, ``"3,1,0,2"``); default :attr:`default_order`. With ``ground_truth``
+        the parts are taken as given in their assembled pose, and each gets its part chamfer
+        against it. search: assemble with the ``search`` most likely predicted orders and keep the
+        most self-consistent assembly (``--order-search``; needs the ``predicted`` order).
         """
         if len(parts) == 0:
             raise ValueError("no parts to assemble")
@@ -346,19 +464,25 @@ class Assembler:
                              f"{self.max_parts}")
         inputs = [as_part(p, i) for i, p in enumerate(parts)]
         names = [p.name for p in inputs]
-        if order is None:
-            order_arr, source = np.arange(len(inputs), dtype=np.int64), "input order (default)"
-        else:
-            order_arr, source = validate_order(np.asarray(order), len(inputs), "order"), "given"
-        rng = np.random.default_rng(seed)
-        sampled = [sample_part(p, self.n_points, rng) for p in inputs]
-        record = build_assembly(sampled, shape_id="assemble", category="object", given_order=order_arr,
+        spec, explicit = self._order_spec(order, ground_truth, len(inputs))
+        seeds = [part_seed(p, seed) for p in inputs]
+        sampled = [sample_part(p, self.n_points, np.random.default_rng(s)) for p, s in zip(inputs, seeds, strict=True)]
+        record = build_assembly(sampled, shape_id="assemble", category="object", given_order=explicit,
                                 part_names=names, config=BuildConfig(n_points=self.n_points,
                                                                      max_parts=self.max_parts))
-        batch = collate([to_sequence(record, order_arr)])
-        pred_slots = self._predict(batch).numpy().astype(np.float64)
-        pred = np.empty_like(pred_slots)
-        pred[order_arr] = pred_slots
+        # slot i = input i; each part's model points are drawn by its own seed (order-independent)
+        batch = collate([to_sequence(record, np.arange(len(inputs)), inputs=self.inputs, seed_key=[seed],
+                                     part_keys=[s[1] for s in seeds])])
+        ordered = OrderedPredictor(self._predict, spec, self.pattern, self.order_model, search=search,
+                                   explicit=None if explicit is None else (lambda b, _batch: explicit))
+        pred_slots = ordered(batch).numpy().astype(np.float64)
+        pred = pred_slots  # the batch's slots are the inputs
+        order_arr = ordered.last_orders[0]
+        source = spec.label() + (" (default)" if order is None else "")
+        if spec.kind == "refine":
+            source += f" ({ordered.refine_rounds[0]} re-assemblies)"
+        if search > 1:
+            source += f" (best of {search} by self-consistency)"
         steps = np.empty(len(inputs), dtype=np.int64)
         steps[order_arr] = np.arange(len(inputs))
         scale = float(record.scale)
@@ -372,8 +496,7 @@ class Assembler:
             from spaformer.scoring.metrics import score_batch
 
             rec = score_batch(batch, torch.from_numpy(pred_slots).float())[0]
-            errors = np.empty(len(inputs))
-            errors[order_arr] = np.asarray(rec.part_cd)
+            errors = np.asarray(rec.part_cd, dtype=np.float64)
             gt_assembled = record.assembled_points().astype(np.float64) / scale
         return AssemblyResult(
             names=names, sources=[p.source for p in inputs], order=order_arr, steps=steps,

@@ -31,6 +31,7 @@ def register_model(name: str, config_cls: type) -> Callable[[type[nn.Module]], t
 def _ensure_builtin_models() -> None:
     # Importing the model modules runs their @register_model decorators.
     import spaformer.models.baselines  # noqa: F401
+    import spaformer.models.order_predictor  # noqa: F401
     import spaformer.models.spaformer  # noqa: F401
 
 
