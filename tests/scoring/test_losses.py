@@ -129,3 +129,28 @@ def test_loss_rejects_bad_inputs(hm):
     b = hm.batch_of(hm.bench())
     with pytest.raises(ValueError, match=r"\(3, 7\)"):
         assembly_loss(torch.zeros(3, 6), b)
+
+
+def test_shape_term_has_the_gradient_of_its_formula(hm):
+    # One part: a unit cube's 8 corners, GT at the origin, predicted 0.1 along x. Every predicted
+    # corner's nearest GT corner is its own copy (0.1 < 1/2 the side), in both directions, so
+    # shape = 0.1^2 + 0.1^2 = 0.02 and d shape / d t_x = 2 * 2 * 0.1 = 0.4, d / d t_y = d / d t_z = 0.
+    b = hm.batch_of(_cube(hm))
+    pred = b.poses.clone()
+    pred[0, 0] += 0.1
+    pred.requires_grad_(True)
+    out = assembly_loss(pred, b, matched=False)
+    assert out["shape"].item() == pytest.approx(0.02, rel=1e-5)
+    (grad,) = torch.autograd.grad(out["shape"], pred)
+    assert grad[0, :3].tolist() == pytest.approx([0.4, 0.0, 0.0], abs=1e-5)
+
+
+def test_shape_term_equals_the_metric_shape_chamfer(hm):
+    from spaformer.scoring.metrics import shape_chamfer
+
+    b = hm.batch_of(hm.bench())
+    pred = b.poses.clone()
+    pred[:, :3] += torch.tensor([[0.2, 0.0, 0.0], [0.0, -0.3, 0.1], [0.05, 0.0, 0.01]])
+    loss = assembly_loss(pred, b, matched=False)["shape"]
+    metric = shape_chamfer(pred, b.poses, b.points, b.part_offsets).mean()
+    assert loss.item() == pytest.approx(metric.item(), rel=1e-5)

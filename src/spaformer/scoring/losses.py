@@ -27,10 +27,25 @@ import torch
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
-from spaformer.geometry.chamfer import chamfer_batched
-from spaformer.geometry.rotation import quat_rotate
+from spaformer.geometry.chamfer import chamfer_batched, chamfer_packed
+from spaformer.geometry.rotation import apply_pose, quat_rotate
 from spaformer.scoring.matching import DEFAULT_MATCH_POINTS, check_matching, match_within_groups
-from spaformer.scoring.metrics import shape_chamfer
+
+
+def assembled_shape_chamfer(pred: Tensor, gt: Tensor, points: Tensor, part_offsets: Tensor,
+                            workers: int = 1) -> Tensor:
+    """Differentiable chamfer between each shape's parts posed by ``pred`` and by ``gt``: (B,).
+
+    pred, gt: (T, 7) ``[t, q]``; points: (T, N, 3) canonical; part_offsets: (B+1,). Shape b's clouds
+    are the unions of its P_b posed parts (P_b * N points each); gradients flow to ``pred`` (and
+    ``gt``) through every point's nearest neighbour. The metric's exact, gradient-free twin is
+    :func:`spaformer.scoring.metrics.shape_chamfer`; both give the same values.
+    """
+    n = points.shape[1]
+    x = apply_pose(pred, points).reshape(-1, 3)
+    y = apply_pose(gt, points).reshape(-1, 3)
+    offsets = part_offsets.to(points.device) * n
+    return chamfer_packed(x, offsets, y, offsets, workers)
 
 
 @dataclass(frozen=True)
@@ -77,6 +92,6 @@ def assembly_loss(
     translation = (pred[:, :3] - gt[:, :3]).square().sum(-1).mean()
     rotation = chamfer_batched(quat_rotate(pred[:, 3:], points), quat_rotate(gt[:, 3:], points),
                                workers=workers).mean()
-    shape = shape_chamfer(pred, gt, points, batch.part_offsets.to(pred.device), workers).mean()
+    shape = assembled_shape_chamfer(pred, gt, points, batch.part_offsets.to(pred.device), workers).mean()
     total = weights.translation * translation + weights.rotation * rotation + weights.shape * shape
     return {"translation": translation, "rotation": rotation, "shape": shape, "total": total}
