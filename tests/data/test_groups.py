@@ -145,3 +145,19 @@ def test_contacts_between_overlapping_and_diagonal_parts():
 def test_single_part_has_no_contacts():
     pairs, idx = find_contacts(np.zeros((1, 4, 3)))
     assert pairs.shape == (0, 2) and idx.shape == (0,)
+
+
+def test_reflection_flags_agree_within_a_group_by_majority():
+    from spaformer.data.groups import group_consensus_flags
+
+    flags = np.array([[1, 0, 1], [1, 1, 0], [0, 1, 0], [1, 0, 0], [0, 1, 1], [1, 0, 1]], dtype=bool)
+    # Group 0 = parts 0-2: axis 0 set in 2 of 3 (set), axis 1 in 2 of 3 (set), axis 2 in 1 of 3 (clear).
+    # Group 1 = parts 3-4: every axis is a 1-1 tie (cleared). Part 5 is alone and keeps its flags.
+    got = group_consensus_flags(flags, np.array([0, 0, 0, 1, 1, 2]))
+    assert got.astype(int).tolist() == [[1, 1, 0]] * 3 + [[0, 0, 0]] * 2 + [[1, 0, 1]]
+
+
+def test_built_records_have_one_set_of_flags_per_group(table):
+    for gid in np.unique(table.geo_ids):
+        members = table.sym[table.geo_ids == gid]
+        assert (members == members[0]).all()

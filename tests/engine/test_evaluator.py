@@ -98,7 +98,8 @@ def test_mean_pose_recovers_translations_of_a_seen_layout(store):
 def test_report_files_are_written_atomically(store, tmp_path):
     report = evaluate_dataset(gt_predictor, store, "test", progress=False, predictor_name="gt")
     md, js = report.write(tmp_path / "out")
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["metrics.json", "metrics.md"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".spaformer-output.json", "metrics.json",
+                                                                    "metrics.md"]
     data = json.loads(js.read_text())
     assert data["meta"]["predictor"] == "gt" and data["meta"]["split"] == "test"
     assert data["summary"]["overall"]["PA"] == 100.0

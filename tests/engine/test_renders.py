@@ -22,14 +22,15 @@ def test_gt_predictor_renders_a_perfect_shape(tiny_dataset, tmp_path):
     assert rec.pa == 1.0 and png.read_bytes()[:4] == b"\x89PNG"
     data = json.loads(re.search(r'type="application/json">(.*?)</script>', html.read_text(), re.S).group(1))
     assert data["hasGT"] and len(data["parts"]) == 5
-    assert all(p["pred"] == p["gt"] and p["error"] < 1e-9 for p in data["parts"])
+    assert all(p["pred"] == p["gt"] and p["error"] < 1e-9 and p["correct"] for p in data["parts"])
+    assert data["summary"].startswith("PA 100.0% · SR 100.0% · SCD×1e3 0.000")
 
 
 def test_evaluate_render_writes_best_and_worst(tiny_dataset, tmp_path, capsys):
     out = tmp_path / "ev"
     args = ["evaluate", "--predictor", "noisy-gt:0.05", str(tiny_dataset), "--no-progress"]
     assert main([*args, "--render", "1"]) == 1
-    assert "--render needs N >= 1 (and --out DIR with --predictor)" in capsys.readouterr().err
+    assert "--render with --predictor needs --out DIR" in capsys.readouterr().err
     assert main([*args, "--out", str(out), "--render", "1"]) == 0
     names = sorted(p.name for p in (out / "renders").iterdir())
     assert len(names) == 4 and names[0].startswith("best1_") and names[-1].startswith("worst1_")

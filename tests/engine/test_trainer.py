@@ -117,3 +117,20 @@ def test_torchrun_two_cpu_processes_train_one_checkpoint(tiny_dataset, tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert (out / "checkpoints" / "last" / "model.safetensors").is_file()
     assert len((out / "metrics.csv").read_text().splitlines()) == 3  # header + 2 epochs, written once
+
+
+def test_a_training_mix_with_augmentation_trains_and_validates_on_every_dataset(tiny_dataset, tmp_path):
+    # The same tiny set twice under two names: a mix of two datasets, weights 3:1, 8 shapes an epoch.
+    other = tmp_path / "other"
+    other.symlink_to(tiny_dataset, target_is_directory=True)
+    cfg = tiny_config(tiny_dataset, tmp_path / "run", f"data.mix=[{other}]", "data.mix_weights=[3,1]",
+                      "data.epoch_shapes=8", "data.points_per_part=24", "data.resample=true",
+                      "data.jitter=0.002", "data.merge_probability=0.5", "train.epochs=2")
+    result = Trainer(cfg, log=lambda s: None).fit()
+    row = result.history[-1]
+    assert row["step"] == 2 * 2  # 8 shapes an epoch at batch 4
+    assert {"val_PA", f"val_PA@{tiny_dataset.name}", "val_PA@other"} <= set(row)
+    want = (3 * row[f"val_PA@{tiny_dataset.name}"] + row["val_PA@other"]) / 4
+    assert abs(row["val_PA"] - want) < 1e-9
+    meta = json.loads((result.last_checkpoint / "checkpoint.json").read_text())
+    assert meta["data"]["inputs"] == {"points": 24, "resample": False, "jitter": 0.0}

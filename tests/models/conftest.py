@@ -17,8 +17,11 @@ def random_batch(part_counts: list[int], n_points: int = 16, seed: int = 0) -> A
     q = torch.randn(t, 4, generator=g)
     q = q / q.norm(dim=-1, keepdim=True)
     q = torch.where(q[:, :1] < 0, -q, q)
+    points = torch.randn(t, n_points, 3, generator=g)
     return AssemblyBatch(
-        points=torch.randn(t, n_points, 3, generator=g),
+        points=points,
+        input_points=points,
+        input_geo_ids=geo,
         poses=torch.cat([torch.randn(t, 3, generator=g), q], dim=1),
         geo_ids=geo,
         sym=torch.zeros(t, 3, dtype=torch.bool),

@@ -49,7 +49,8 @@ def batch_of(points, geo, counts) -> AssemblyBatch:
     t = len(geo)
     offsets = torch.tensor(np.concatenate([[0], np.cumsum(counts)]), dtype=torch.long)
     return AssemblyBatch(
-        points=points, poses=torch.zeros(t, 7), geo_ids=torch.as_tensor(geo),
+        points=points, input_points=points, input_geo_ids=torch.as_tensor(geo),
+        poses=torch.zeros(t, 7), geo_ids=torch.as_tensor(geo),
         sym=torch.zeros(t, 3, dtype=torch.bool), part_offsets=offsets, contacts=torch.zeros(0, 5),
         contact_offsets=torch.zeros(len(counts) + 1, dtype=torch.long),
         orders=torch.cat([torch.arange(c) for c in counts]), indices=torch.arange(len(counts)),
@@ -131,6 +132,7 @@ def test_only_the_sequence_models_depend_on_the_assembly_order(make_batch, name)
     perm = torch.tensor([2, 3, 0, 1, 4])
     swapped = make_batch([5])
     swapped.points, swapped.geo_ids = batch.points[perm], batch.geo_ids[perm]
+    swapped.input_points, swapped.input_geo_ids = batch.input_points[perm], batch.input_geo_ids[perm]
     same = torch.allclose(model.predict(swapped), model.predict(batch)[perm], atol=1e-5)
     assert same is (name not in ORDER_AWARE)
 
@@ -208,7 +210,8 @@ def distinct_parts(batch: AssemblyBatch) -> AssemblyBatch:
     keep = instance_index(batch) == 0
     counts = torch.bincount(batch.shape_index[keep], minlength=batch.batch_size)
     offsets = torch.cat([torch.zeros(1, dtype=torch.long), torch.cumsum(counts, 0)])
-    return replace(batch, points=batch.points[keep], poses=batch.poses[keep], geo_ids=batch.geo_ids[keep],
+    return replace(batch, points=batch.points[keep], input_points=batch.input_points[keep],
+                   input_geo_ids=batch.input_geo_ids[keep], poses=batch.poses[keep], geo_ids=batch.geo_ids[keep],
                    sym=batch.sym[keep], orders=batch.orders[keep], part_offsets=offsets,
                    contacts=torch.zeros(0, 5), contact_offsets=torch.zeros_like(batch.contact_offsets))
 

@@ -58,10 +58,13 @@ def shape(
     """One shape in assembly order (slot k = part k); parts default to singleton groups, no sym."""
     pts = np.stack([np.asarray(p, dtype=np.float32) for p in points])
     p = len(pts)
+    geo = np.asarray(geo_ids if geo_ids is not None else range(p), dtype=np.int64)
     return Sample(
         points=pts,
+        input_points=pts,
+        input_geo_ids=geo,
         poses=np.asarray(poses, dtype=np.float32).reshape(p, 7),
-        geo_ids=np.asarray(geo_ids if geo_ids is not None else range(p), dtype=np.int64),
+        geo_ids=geo,
         sym=np.asarray(sym if sym is not None else [[False] * 3] * p, dtype=bool),
         contacts=np.asarray(contacts, dtype=np.float32).reshape(-1, 5),
         order=np.arange(p, dtype=np.int64),

@@ -1,6 +1,7 @@
 # The CPU quickstart: a small SPAFormer (parallel generator, all three encodings) trained on the
-# built-in synthetic quickstart set (all 21 categories, one multi-task model), sized to finish in
-# about 10 minutes on a 2-core CPU. `spaformer quickstart` builds the data, trains and evaluates.
+# built-in synthetic quickstart set (all 21 categories, one multi-task model), sized for a 2-core CPU
+# (the README's measured result gives its time and machine). `spaformer quickstart` builds the data,
+# trains and evaluates.
 name: quickstart
 model:
   name: spaformer

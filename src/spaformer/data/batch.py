@@ -17,14 +17,20 @@ from torch import Tensor
 class AssemblyBatch:
     """A batch of B shapes with T parts in all (packed, in assembly order).
 
-    points: (T, N, 3) canonical part points; poses: (T, 7) GT poses ``[t, q]``;
-    geo_ids: (T,) long geometric group, numbered per shape by first appearance in assembly order;
+    points: (T, N, 3) canonical part points (the benchmark's: losses and metrics use them);
+    input_points: (T, n, 3) what the model reads of each part and input_geo_ids: (T,) long the
+    geometry-only groups the model reads (both from :mod:`spaformer.data.inputs`, never labels);
+    poses: (T, 7) GT poses ``[t, q]``;
+    geo_ids: (T,) long the benchmark's geometric group (matching, metrics), numbered per shape by
+    first appearance in assembly order;
     sym: (T, 3) bool; part_offsets: (B+1,) long; contacts: (K, 5) float ``[i, j, x, y, z]`` with
     i, j slots local to the shape; contact_offsets: (B+1,) long; orders: (T,) long, the source part
     index of each slot; indices: (B,) long dataset indices; shape_ids, categories: B strings.
     """
 
     points: Tensor
+    input_points: Tensor
+    input_geo_ids: Tensor
     poses: Tensor
     geo_ids: Tensor
     sym: Tensor

@@ -144,3 +144,21 @@ def contact_rows(
     pts = np.asarray(canonical_points)[pairs[:, 0], point_idx] if len(pairs) else np.zeros((0, 3))
     return np.concatenate([pairs.astype(np.float32), np.asarray(pts, np.float32)], axis=1).reshape(-1, 5)
 
+
+
+def group_consensus_flags(sym: np.ndarray, geo_ids: np.ndarray) -> np.ndarray:
+    """Reflection flags (P, 3) bool made equal within every geometric group, by majority per axis.
+
+    Two samplings of the same part can land on either side of the symmetry test's tolerance, so
+    the legs of one chair could disagree; equivalent parts must not. An axis is set for a group
+    when more than half its members have it set (a tie clears it: CA then tries fewer mirror
+    copies, never more). Singletons keep their own flags.
+    """
+    flags = np.asarray(sym, dtype=bool)
+    ids = np.asarray(geo_ids)
+    out = flags.copy()
+    for gid in np.unique(ids):
+        members = ids == gid
+        if members.sum() > 1:
+            out[members] = flags[members].sum(axis=0) * 2 > members.sum()
+    return out

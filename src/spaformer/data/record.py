@@ -220,7 +220,7 @@ def build_assembly(
     assembled = apply_pose(torch.from_numpy(poses).double(), torch.from_numpy(canon32).double()).numpy()
     has_labels = sem_labels is not None and any(labels)
     geo_ids = groups_mod.geometric_groups(extents, labels if has_labels else None, config.group_tolerance)
-    sym = groups_mod.reflection_flags(canon32, config.sym_tolerance)
+    sym = groups_mod.group_consensus_flags(groups_mod.reflection_flags(canon32, config.sym_tolerance), geo_ids)
     contacts = groups_mod.contact_rows(canon32, assembled, config.contact_threshold)
     order = None
     if given_order is not None:

@@ -16,11 +16,14 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
+from spaformer.data.augment import MergeConfig
+from spaformer.data.inputs import InputConfig
 from spaformer.data.orders import ORDER_PATTERNS
+from spaformer.safety import check_parallelism
 
 
 class ConfigError(ValueError):
@@ -30,7 +33,16 @@ class ConfigError(ValueError):
 @dataclass
 class DataConfig:
     """Which data and how it is fed. ``path``: a packed dataset directory (relative paths are
-    resolved against the working directory; ``$SPAFORMER_DATA`` overrides the quickstart default)."""
+    resolved against the working directory; ``$SPAFORMER_DATA`` overrides the quickstart default).
+
+    points_per_part: points of each part the model reads (null: every stored point); resample: a
+    fresh random subset every epoch; jitter: Gaussian noise (std, normalised units) on the model's
+    points in training; merge_probability / merge_max_members: part merging
+    (:mod:`spaformer.data.augment`); mix: further datasets whose training splits are trained on
+    with ``path``'s, mix_weights: one sampling weight per dataset (``path`` first; null: their
+    sizes); epoch_shapes: shapes per epoch (null: every training shape once). Validation runs on
+    every dataset's validation split.
+    """
 
     path: str = "data/synthetic-quickstart"
     order: str = "diagonal"
@@ -40,6 +52,28 @@ class DataConfig:
     test_split: str = "test"
     num_workers: int = 0
     max_train_shapes: int | None = None
+    # What the model sees (spaformer.data.inputs) and the training augmentations.
+    points_per_part: int | None = None
+    resample: bool = False
+    jitter: float = 0.0
+    merge_probability: float = 0.0
+    merge_max_members: int = 3
+    # A training mix (spaformer.data.mixture): further datasets trained on with ``path``.
+    mix: list[str] | None = None
+    mix_weights: list[float] | None = None
+    epoch_shapes: int | None = None
+
+    def input_config(self, training: bool = True) -> InputConfig:
+        """The model's input draw; for evaluation the same points without resampling or jitter."""
+        cfg = InputConfig(self.points_per_part, self.resample, self.jitter)
+        return cfg if training else cfg.for_evaluation()
+
+    def merge_config(self) -> MergeConfig:
+        return MergeConfig(self.merge_probability, self.merge_max_members)
+
+    def dataset_paths(self) -> list[str]:
+        """``path`` then every ``mix`` dataset."""
+        return [self.path, *(self.mix or [])]
 
     def validate(self) -> None:
         if self.order not in ORDER_PATTERNS:
@@ -47,8 +81,26 @@ class DataConfig:
                               f"{', '.join(ORDER_PATTERNS)}")
         if self.num_workers < 0:
             raise ConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
+        check_parallelism(self.num_workers, "data.num_workers")
         if self.max_train_shapes is not None and self.max_train_shapes < 1:
             raise ConfigError(f"data.max_train_shapes must be >= 1 or null, got {self.max_train_shapes}")
+        try:
+            self.input_config()
+            self.merge_config()
+        except ValueError as e:
+            raise ConfigError(f"data: {e}") from None
+        if self.merge_probability > 0 and self.order == "given":
+            raise ConfigError("data.merge_probability > 0 needs a computed data.order: a 'given' order names "
+                              "the original parts")
+        paths = self.dataset_paths()
+        if self.mix_weights is not None:
+            if len(self.mix_weights) != len(paths):
+                raise ConfigError(f"data.mix_weights: {len(self.mix_weights)} weights for {len(paths)} datasets "
+                                  f"(data.path and data.mix)")
+            if any(not (w >= 0) for w in self.mix_weights) or not sum(self.mix_weights) > 0:
+                raise ConfigError(f"data.mix_weights must be >= 0 and not all 0, got {self.mix_weights}")
+        if self.epoch_shapes is not None and self.epoch_shapes < 1:
+            raise ConfigError(f"data.epoch_shapes must be >= 1 or null, got {self.epoch_shapes}")
 
 
 @dataclass
@@ -63,8 +115,8 @@ class OptimConfig:
     grad_clip: float | None = 1.0
 
     def validate(self) -> None:
-        if not self.lr > 0:
-            raise ConfigError(f"optim.lr must be > 0, got {self.lr}")
+        if not 0 < self.lr < float("inf"):
+            raise ConfigError(f"optim.lr must be a finite number > 0, got {self.lr}")
         if self.weight_decay < 0:
             raise ConfigError(f"optim.weight_decay must be >= 0, got {self.weight_decay}")
         if self.decay_every < 1:
@@ -94,7 +146,12 @@ class LossConfig:
 
 @dataclass
 class TrainConfig:
-    """The training loop. ``out_dir``: the run directory (checkpoints, logs, curves, reports)."""
+    """The training loop. ``out_dir``: the run directory (checkpoints, logs, curves, reports).
+
+    bf16: autocast to bfloat16, ``auto`` (on where the CPU has AMX or AVX-512 BF16, or the GPU
+    supports bf16), true or false; fused_pointnet_pool: the PointNet's last layer and max-pool in
+    chunks (same results, a fraction of the memory). Both: :mod:`spaformer.engine.speed`.
+    """
 
     epochs: int = 800
     batch_size: int = 128
@@ -103,7 +160,8 @@ class TrainConfig:
     checkpoint_every: int = 1
     device: str = "auto"
     threads: int | None = None
-    bf16: bool = False
+    bf16: Literal["auto"] | bool = "auto"
+    fused_pointnet_pool: bool = False
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -114,6 +172,10 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"train.threads must be >= 1 or null, got {self.threads}")
+        if self.threads is not None:
+            check_parallelism(self.threads, "train.threads")
+        if not (isinstance(self.bf16, bool) or self.bf16 == "auto"):
+            raise ConfigError(f"train.bf16 must be auto, true or false, got {self.bf16!r}")
         if self.device not in ("auto", "cpu") and not self.device.startswith("cuda"):
             raise ConfigError(f"train.device must be auto, cpu or cuda[:N], got {self.device!r}")
 
@@ -237,6 +299,16 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     return ExperimentConfig(**kwargs).validate()
 
 
+def _is_number_list(text: str) -> bool:
+    """'16,32' or '1e-3, 2': comma-separated numbers (a list written without its YAML brackets)."""
+    for word in text.split(","):
+        try:
+            float(word)
+        except ValueError:
+            return False
+    return True
+
+
 def parse_overrides(overrides: Sequence[str]) -> dict[str, Any]:
     """``["train.epochs=5", "model.d_model=64"]`` -> nested dict; values parsed as YAML scalars."""
     out: dict[str, Any] = {}
@@ -251,6 +323,9 @@ def parse_overrides(overrides: Sequence[str]) -> dict[str, Any]:
             value = yaml.safe_load(text) if text.strip() else None
         except yaml.YAMLError as e:
             raise ConfigError(f"override {item!r}: the value is not valid YAML ({_yaml_problem(e)})") from e
+        if isinstance(value, str) and "," in value and _is_number_list(value):
+            raise ConfigError(f"override {item!r}: {key.strip()} looks like a list without brackets; write "
+                              f"{key.strip()}=[{value}]")
         node = out
         for part in path[:-1]:
             node = node.setdefault(part, {})

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 import time
 from collections import deque
@@ -22,12 +23,14 @@ from typing import Any
 import torch
 from torch import Tensor
 from torch.utils.data import DataLoader
-from tqdm import tqdm
 
+from spaformer import safety
 from spaformer.data.batch import AssemblyBatch
+from spaformer.data.inputs import InputConfig
 from spaformer.data.loader import AssemblyDataset, collate
 from spaformer.data.orders import DEFAULT_ORDER
 from spaformer.data.store import AssemblyStore
+from spaformer.progress import progress_bar
 from spaformer.provenance import provenance
 from spaformer.scoring.metrics import (
     METRIC_UNITS,
@@ -105,16 +108,31 @@ class EvaluationReport:
                 "shapes": [r.to_dict() for r in self.records]}
 
     def write(self, out_dir: str | os.PathLike) -> tuple[Path, Path]:
-        """Write ``metrics.md`` and ``metrics.json`` into ``out_dir`` (created), each atomically."""
+        """Write ``metrics.md`` and ``metrics.json`` into the report directory ``out_dir``, under its
+        lock (:class:`spaformer.safety.DirLock`). A new, empty or report-only ``out`` is published as a
+        whole: both files are written into ``<out>.tmp``, which replaces ``out`` in one rename. Into a
+        directory that also holds other files (never deleted) the two are replaced one at a time."""
         out = Path(out_dir)
+        if out.exists() and not out.is_dir():
+            raise FileExistsError(f"--out {out}: is a file, not a directory")
         try:
-            out.mkdir(parents=True, exist_ok=True)
+            out.absolute().parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise OSError(f"cannot create the report directory {out}: {e.strerror}") from e
-        md, js = out / "metrics.md", out / "metrics.json"
-        _write_atomic(md, self.to_markdown().encode())
-        _write_atomic(js, (json.dumps(self.to_json(), indent=1, default=str) + "\n").encode())
-        return md, js
+        with safety.DirLock.beside(out, "--out"):
+            if out.exists() and not safety.is_empty_dir(out) and not safety.owns(out, safety.REPORT_DIR):
+                _write_atomic(out / "metrics.json", (json.dumps(self.to_json(), indent=1, default=str) + "\n").encode())
+                _write_atomic(out / "metrics.md", self.to_markdown().encode())
+                return out / "metrics.md", out / "metrics.json"
+            tmp = safety.fresh_temporary(out, safety.REPORT_DIR)
+            try:
+                _write_atomic(tmp / "metrics.md", self.to_markdown().encode())
+                _write_atomic(tmp / "metrics.json", (json.dumps(self.to_json(), indent=1, default=str) + "\n").encode())
+                safety.publish(tmp, out, safety.REPORT_DIR, "spaformer evaluate")
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+        return out / "metrics.md", out / "metrics.json"
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -177,6 +195,8 @@ def evaluate_dataset(
     *,
     config: MetricConfig | None = None,
     categories: Sequence[str] | None = None,
+    num_parts: tuple[int, int] | None = None,
+    inputs: InputConfig | None = None,
     seed: int = 0,
     predictor_name: str = "",
     num_workers: int = 0,
@@ -185,7 +205,9 @@ def evaluate_dataset(
     """Score ``predict`` on every shape of ``split`` (None: all shapes) in assembly ``order``.
 
     batch_size: shapes per batch (only the ``paper_compat`` SCD depends on it). config: metric
-    options (defaults: :class:`MetricConfig` with ``paper_compat``); categories: restrict to these.
+    options (defaults: :class:`MetricConfig` with ``paper_compat``); categories: restrict to these;
+    num_parts: restrict to shapes with ``lo <= parts <= hi``; inputs: how the model's points are
+    drawn (:mod:`spaformer.data.inputs`; default every stored point; metrics always use them all).
     num_workers: data-loading processes. jobs: batches scored at once in threads (the nearest-
     neighbour searches release the GIL); ``predict`` always runs in the calling thread, and the
     numbers do not depend on ``jobs``. Returns an :class:`EvaluationReport`.
@@ -197,13 +219,16 @@ def evaluate_dataset(
     cfg = config or MetricConfig(paper_compat=paper_compat)
     if config is not None and paper_compat != config.paper_compat and paper_compat:
         raise ValueError("paper_compat=True contradicts the given MetricConfig(paper_compat=False)")
-    dataset = AssemblyDataset(store, split, order, seed, categories)
+    dataset = AssemblyDataset(store, split, order, seed, categories, num_parts,
+                              inputs=inputs if inputs is not None else InputConfig())
     if len(dataset) == 0:
-        raise ValueError(f"{store.root}: split {split!r} has no shapes to evaluate")
+        chosen = (f" of categories {', '.join(categories)}" if categories else "") + (
+            f" with {num_parts[0]} to {num_parts[1]} parts" if num_parts else "")
+        raise ValueError(f"{store.root}: split {split!r} has no shapes{chosen} to evaluate")
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
                         num_workers=num_workers)
     start = time.perf_counter()
-    batches = tqdm(loader, desc="evaluate", unit="batch", disable=not progress, leave=False)
+    batches = progress_bar(loader, desc="evaluate", unit="batch", disable=not progress)
     records = _score_all(batches, predict, cfg, jobs)
     seconds = time.perf_counter() - start
     meta = {
@@ -215,6 +240,8 @@ def evaluate_dataset(
         "batch_size": batch_size,
         "jobs": jobs,
         "categories": list(categories) if categories else None,
+        "num_parts": list(num_parts) if num_parts else None,
+        "inputs": asdict(dataset.inputs),
         "metric_config": asdict(cfg),
         "seconds": seconds,
         "seed": seed,

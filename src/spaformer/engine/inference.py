@@ -2,21 +2,39 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable
 from typing import Any
 
-from spaformer.engine.checkpoint import load_checkpoint
+from spaformer.data.inputs import InputConfig
+from spaformer.engine.checkpoint import CheckpointError, load_checkpoint
 from spaformer.engine.trainer import make_predictor, resolve_device
+from spaformer.engine.weights import resolve_weights, shipped_name
+
+
+def checkpoint_inputs(meta: dict[str, Any], path: str | os.PathLike = "checkpoint") -> InputConfig:
+    """How the model of a checkpoint reads its parts at evaluation (:mod:`spaformer.data.inputs`):
+    ``meta["data"]["inputs"]`` as the trainer records it; a checkpoint from before it was
+    recorded read every stored point. Raises CheckpointError naming ``path`` for a bad record."""
+    raw = meta.get("data", {}).get("inputs")
+    if raw is None:
+        return InputConfig()
+    try:
+        return InputConfig(**raw).for_evaluation()
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: data.inputs is not a valid input config ({e})") from None
 
 
 def checkpoint_predictor(path: str | os.PathLike, device: str = "auto") -> tuple[Callable, dict[str, Any]]:
-    """Load a checkpoint (dir, run dir, or its checkpoint.json) as a predictor.
+    """Load a checkpoint (dir, run dir, its checkpoint.json, or the name of shipped weights) as a predictor.
 
-    Returns ``(predict, info)``; ``info`` has the checkpoint path, model name, epoch and the data
-    path of its experiment (the default dataset to evaluate on).
+    Returns ``(predict, info)``; ``info`` has ``inputs`` (the :class:`InputConfig` fields of how
+    the model reads its parts),  the checkpoint path, model name, epoch, the data
+    path of its experiment (the default dataset to evaluate on) and ``shipped``: the name of the
+    shipped weights it is, else None (their run directory is inside the installed package).
     """
-    ck = load_checkpoint(path)
+    ck = load_checkpoint(resolve_weights(path))
     dev = resolve_device(device)
     model = ck.build_model().to(dev)
     model.eval()
@@ -29,5 +47,7 @@ def checkpoint_predictor(path: str | os.PathLike, device: str = "auto") -> tuple
         "order": experiment.get("data", {}).get("order", "diagonal"),
         "max_parts": ck.model_config.get("max_parts"),
         "run_dir": str(ck.path.parent.parent) if ck.path.parent.name == "checkpoints" else str(ck.path),
+        "shipped": shipped_name(ck.path),
+        "inputs": dataclasses.asdict(checkpoint_inputs(ck.meta, ck.path)),  # InputConfig(**info["inputs"])
     }
     return make_predictor(model, dev), info

@@ -11,7 +11,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from spaformer.data.store import open_dataset
+from spaformer.data.inputs import InputConfig
+from spaformer.data.store import check_output_not_over_inputs, open_dataset
+from spaformer.engine.checkpoint import resolve_checkpoint_dir
 from spaformer.engine.evaluator import evaluate_dataset
 from spaformer.engine.inference import checkpoint_predictor
 from spaformer.engine.renders import render_ranked
@@ -19,6 +21,10 @@ from spaformer.scoring.metrics import MetricConfig
 
 
 def default_report_dir(info: dict, split: str) -> Path:
+    """``<run>/eval/<split>`` for a trained checkpoint; ``runs/eval/<name>/<split>`` (in the current
+    directory) for shipped weights, so that nothing is ever written into the installed package."""
+    if info.get("shipped"):
+        return Path("runs") / "eval" / info["shipped"] / split
     return Path(info["run_dir"]) / "eval" / split
 
 
@@ -42,15 +48,19 @@ def evaluate_run(
     data = data_dir or info.get("data_path")
     if data is None:
         raise ValueError(f"checkpoint {checkpoint} does not record its dataset; pass the dataset directory")
+    out = Path(out_dir) if out_dir else default_report_dir(info, split)
+    ckpt_dir = resolve_checkpoint_dir(checkpoint) if Path(checkpoint).exists() else None
+    check_output_not_over_inputs(out, [data, ckpt_dir], "--out")  # never into the dataset or checkpoint
     store = open_dataset(data)
     pattern = order or info.get("order") or "diagonal"
     report = evaluate_dataset(predict, store, split, pattern, batch_size, paper_compat, progress=progress,
-                              config=MetricConfig(paper_compat=paper_compat), predictor_name=str(checkpoint))
+                              config=MetricConfig(paper_compat=paper_compat), predictor_name=str(checkpoint),
+                              inputs=InputConfig(**info["inputs"]))
     report.meta["checkpoint"] = info
-    out = Path(out_dir) if out_dir else default_report_dir(info, split)
     report.write(out)
     if print_table:
         print(report.to_markdown())
     if render > 0:
-        render_ranked(predict, store, report.records, render, pattern, 0, out / "renders")
+        render_ranked(predict, store, report.records, render, pattern, 0, out / "renders",
+                      inputs=InputConfig(**info["inputs"]))
     return out

@@ -17,10 +17,10 @@ epoch from its start and ends with the same weights as an uninterrupted run (on 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,6 +34,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Subset
 
 from spaformer.data.loader import AssemblyDataset, collate
+from spaformer.data.mixture import DatasetMixture
 from spaformer.data.store import AssemblyStore, open_dataset
 from spaformer.engine import checkpoint as ckpt
 from spaformer.engine.config import ExperimentConfig
@@ -43,12 +44,12 @@ from spaformer.engine.distributed import (
     init_distributed,
     shutdown_distributed,
 )
+from spaformer.engine.divergence import DivergenceError, DivergenceGuard, TrainingError  # noqa: F401 (re-exported)
+from spaformer.engine.rundir import prepare_run_dir
+from spaformer.engine.speed import configure_step
 from spaformer.models.registry import build_model
+from spaformer.safety import DirLock
 from spaformer.scoring.losses import LossWeights, assembly_loss
-
-
-class TrainingError(RuntimeError):
-    """Training cannot go on (e.g. the loss became NaN); the last good checkpoint is kept."""
 
 
 class RunExistsError(FileExistsError):
@@ -122,31 +123,34 @@ def write_history_csv(path: Path, history: list[dict[str, Any]]) -> None:
 
 
 def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
-    """Training losses and validation PA/CA/SR per epoch as a PNG."""
+    """Training losses and validation PA/CA/SR against optimizer updates as a PNG (with a training
+    mix, also each dataset's validation PA, dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    epochs = [r["epoch"] for r in history]
+    steps = [r["step"] for r in history]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for key in ("train_total", "train_translation", "train_rotation", "train_shape"):
         vals = [r.get(key) for r in history]
         if any(v is not None for v in vals):
-            axes[0].plot(epochs, vals, label=key.removeprefix("train_"))
+            axes[0].plot(steps, vals, label=key.removeprefix("train_"))
     axes[0].set_yscale("log")
-    axes[0].set_xlabel("epoch")
+    axes[0].set_xlabel("optimizer updates")
     axes[0].set_title("training loss")
     axes[0].legend(fontsize=8)
-    for key in ("val_PA", "val_CA", "val_SR"):
-        pts = [(r["epoch"], r[key]) for r in history if r.get(key) is not None]
+    per_dataset = sorted({k for r in history for k in r if k.startswith("val_PA@")})
+    for key in ("val_PA", "val_CA", "val_SR", *per_dataset):
+        pts = [(r["step"], r[key]) for r in history if r.get(key) is not None]
         if pts:
-            axes[1].plot(*zip(*pts, strict=True), marker="o", ms=3, label=key.removeprefix("val_"))
-    axes[1].set_xlabel("epoch")
+            style = "--" if "@" in key else "-"
+            axes[1].plot(*zip(*pts, strict=True), style, marker="o", ms=3, label=key.removeprefix("val_"))
+    axes[1].set_xlabel("optimizer updates")
     axes[1].set_ylabel("%")
-    axes[1].set_title("validation (whole split)")
+    axes[1].set_title("validation (whole splits)")
     if axes[1].lines:
-        axes[1].legend(fontsize=8)
+        axes[1].legend(fontsize=7)
     fig.tight_layout()
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp, dpi=110)
@@ -173,30 +177,45 @@ class Trainer:
         self.run_dir = Path(run_dir or config.train.out_dir)
         self.resume, self.overwrite = resume, overwrite
         self.log = log or partial(print, flush=True)
+        self._lock: DirLock | None = None  # the run directory's, held while training
 
     # -- set-up -------------------------------------------------------------------------------
-    def _prepare_run_dir(self, ctx: DistributedContext) -> None:
-        has_ckpt = (self.run_dir / "checkpoints").exists()
+    def _prepare_run_dir(self, ctx: DistributedContext, store: AssemblyStore) -> None:
+        """Check, lock and (re)start or recover the run directory: :mod:`spaformer.engine.rundir`."""
         ctx.barrier()  # every process has looked before the main one creates anything
-        if has_ckpt and not self.resume and not self.overwrite:
-            raise RunExistsError(f"run directory {self.run_dir} already has checkpoints; pass --resume to "
-                                 f"continue it or --overwrite to start again")
-        if self.resume and not (self.run_dir / "checkpoints" / "last" / "checkpoint.json").is_file():
-            raise FileNotFoundError(f"cannot resume: {self.run_dir} has no checkpoints/last")
         if ctx.is_main:
-            if self.overwrite and has_ckpt and not self.resume:
-                shutil.rmtree(self.run_dir)
+            self._lock = prepare_run_dir(self.run_dir, self.cfg, resume=self.resume, overwrite=self.overwrite,
+                                         data_hash=store.content_hash)
             (self.run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
             _write_text_atomic(self.run_dir / "config.yaml", yaml.safe_dump(self.cfg.to_dict(), sort_keys=False))
         ctx.barrier()
 
-    def _datasets(self, store: AssemblyStore):
-        d = self.cfg.data
-        train = AssemblyDataset(store, d.train_split, d.order, self.cfg.train.seed, d.categories)
-        val = AssemblyDataset(store, d.val_split, d.order, self.cfg.train.seed, d.categories)
-        if len(train) == 0:
-            raise ValueError(f"{store.root}: split {d.train_split!r} has no shapes to train on")
-        return _subset(train, d.max_train_shapes), val
+    def _datasets(self, stores: list[AssemblyStore]):
+        """The training set (one dataset, or a :class:`DatasetMixture` of every store's training
+        split) and the validation datasets (one per store)."""
+        d, seed = self.cfg.data, self.cfg.train.seed
+        trains, vals = [], []
+        for store in stores:
+            train = AssemblyDataset(store, d.train_split, d.order, seed, d.categories, inputs=d.input_config(),
+                                    merge=d.merge_config(), keep_stored_points=False)
+            if len(train) == 0:
+                raise ValueError(f"{store.root}: split {d.train_split!r} has no shapes to train on")
+            trains.append(train)
+            vals.append(AssemblyDataset(store, d.val_split, d.order, seed, d.categories))
+        if len(stores) == 1 and d.epoch_shapes is None:
+            return _subset(trains[0], d.max_train_shapes), vals
+        if d.max_train_shapes is not None:
+            raise ValueError("data.max_train_shapes applies to one dataset; with data.mix or data.epoch_shapes "
+                             "set the epoch's size with data.epoch_shapes")
+        return DatasetMixture(trains, d.mix_weights), vals
+
+    def _epoch_order(self, train_ds, epoch: int, ctx: DistributedContext) -> list[int]:
+        """This process's shapes of ``epoch``, in order (the same for a resumed run)."""
+        d, seed = self.cfg.data, self.cfg.train.seed
+        if not isinstance(train_ds, DatasetMixture):
+            return epoch_permutation(len(train_ds), seed, epoch, ctx)
+        shapes = train_ds.epoch_indices(seed, epoch, d.epoch_shapes or len(train_ds))
+        return [int(shapes[i]) for i in epoch_permutation(len(shapes), seed, epoch, ctx)]
 
     # -- the loop -----------------------------------------------------------------------------
     def fit(self) -> TrainResult:
@@ -210,24 +229,37 @@ class Trainer:
         try:
             return self._fit(device, ctx)
         finally:
+            if self._lock is not None:
+                self._lock.release()
+                self._lock = None
             shutdown_distributed(ctx)
 
     def _fit(self, device: torch.device, ctx: DistributedContext) -> TrainResult:
         cfg = self.cfg
-        store = open_dataset(cfg.data.path)  # a bad dataset fails before the run directory is made
-        train_ds, val_ds = self._datasets(store)
-        self._prepare_run_dir(ctx)
+        # Bad datasets fail before the run directory is made.
+        stores = [open_dataset(path) for path in cfg.data.dataset_paths()]
+        store = stores[0]
+        train_ds, val_sets = self._datasets(stores)
+        self._prepare_run_dir(ctx, store)
         torch.manual_seed(cfg.train.seed)
         model_cfg = cfg.model_config()
         model = build_model(cfg.model_name(), model_cfg).to(device)
+        speed = configure_step(model, cfg.train, device)  # bf16 autocast, fused PointNet pool
+        if ctx.is_main:
+            self.log(f"training step: {speed.describe()}")
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
         weights = LossWeights(cfg.loss.translation, cfg.loss.rotation, cfg.loss.shape)
         matched = bool(getattr(model, "matching_in_loss", True))
+        # A model with its own objective (e.g. the order predictor) defines training_loss(pred, batch)
+        # -> {"total": ...}, and validation_summary(batches) with the metric named selection_metric.
+        model_loss = getattr(model, "training_loss", None)
+        select = str(getattr(model, "selection_metric", "PA"))
         history: list[dict[str, Any]] = []
         start_epoch, step = 0, 0
         best: dict[str, Any] | None = None
         last_dir = self.run_dir / "checkpoints" / "last"
+        guard = DivergenceGuard(last_dir)
         if self.resume:
             loaded = ckpt.load_checkpoint(last_dir)
             model.load_state_dict(loaded.state_dict)
@@ -239,6 +271,7 @@ class Trainer:
             step = int(loaded.meta["step"])
             history = list(loaded.meta.get("history", []))
             best = loaded.meta.get("best")
+            guard = DivergenceGuard.from_checkpoint(last_dir, loaded.meta)
             if ctx.is_main:
                 self.log(f"resuming {self.run_dir} after epoch {start_epoch} (step {step})")
         net: nn.Module = model
@@ -252,11 +285,14 @@ class Trainer:
             "experiment": cfg.to_dict(),
             "data": {"path": str(cfg.data.path), "num_shapes": len(store), "points_per_part": store.points_per_part,
                      "hash": store.content_hash(),
-                     "meta_source": store.meta.get("source")},
+                     "meta_source": store.meta.get("source"),
+                     "inputs": dataclasses.asdict(cfg.data.input_config(training=False)),
+                     "mix": [{"path": str(s.root), "hash": s.content_hash()} for s in stores[1:]]},
         }
         for epoch in range(start_epoch, cfg.train.epochs):
             net.train()
-            perm = epoch_permutation(len(train_ds), cfg.train.seed, epoch, ctx)
+            perm = self._epoch_order(train_ds, epoch, ctx)
+            (train_ds.dataset if isinstance(train_ds, Subset) else train_ds).set_epoch(epoch)
             loader = DataLoader(Subset(train_ds, perm), batch_size=per_rank_batch, shuffle=False,
                                 collate_fn=collate, num_workers=cfg.data.num_workers)
             sums: dict[str, float] = {}
@@ -264,15 +300,14 @@ class Trainer:
             bar = self._bar(loader, epoch, ctx)
             for batch in bar:
                 batch = batch.to(device)
-                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.train.bf16):
+                with speed.autocast(device):
                     pred = net(batch)
-                losses = assembly_loss(pred.float(), batch, weights, matched=matched,
-                                       match_points=cfg.loss.matching_points)
+                guard.check_prediction(pred, epoch + 1, step + 1)  # NaN/inf poses: the weights diverged
+                losses = (model_loss(pred, batch) if model_loss is not None else
+                          assembly_loss(pred.float(), batch, weights, matched=matched,
+                                        match_points=cfg.loss.matching_points))
                 total = losses["total"]
-                if not torch.isfinite(total):
-                    raise TrainingError(f"the training loss became {total.item()} at epoch {epoch + 1}, step "
-                                        f"{step + 1}; stopped, and the last good checkpoint {last_dir} is kept "
-                                        f"(try a lower optim.lr)")
+                guard.check_step(total, epoch + 1, step + 1)  # NaN/inf: stop (spaformer.engine.divergence)
                 optimizer.zero_grad(set_to_none=True)
                 total.backward()
                 if cfg.optim.grad_clip is not None:
@@ -285,18 +320,21 @@ class Trainer:
                     sums[k] = sums.get(k, 0.0) + float(v.detach()) * n
                 if hasattr(bar, "set_postfix"):
                     rate = seen * ctx.world_size / max(time.perf_counter() - t0, 1e-9)
-                    bar.set_postfix(loss=f"{float(total):.4f}", shapes_per_s=f"{rate:.1f}")
+                    # detach: float() of a tensor that requires grad warns, and the warning breaks the bar
+                    bar.set_postfix(loss=f"{float(total.detach()):.4f}", shapes_per_s=f"{rate:.1f}")
             scheduler.step()
             elapsed = time.perf_counter() - t0
             row: dict[str, Any] = {"epoch": epoch + 1, "step": step, "lr": optimizer.param_groups[0]["lr"]}
             for k, v in sums.items():
                 row[f"train_{k}"] = ctx.all_reduce_mean(v / max(seen, 1))
             row["epoch_seconds"] = round(elapsed, 3)
+            guard.check_epoch(row.get("train_total", 0.0), epoch + 1, unwrap(net).parameters())  # before any save
+            meta_base["loss_reference"] = guard.reference
             is_last = epoch + 1 == cfg.train.epochs
-            if ctx.is_main and ((epoch + 1) % cfg.train.val_every == 0 or is_last) and len(val_ds) > 0:
-                summary = self._validate(model, store, device)
+            if ctx.is_main and ((epoch + 1) % cfg.train.val_every == 0 or is_last) and any(len(v) for v in val_sets):
+                summary = self._validate(model, stores, device)
                 row.update({f"val_{k}": v for k, v in summary.items()})
-                if best is None or summary["PA"] > best["PA"]:
+                if best is None or summary[select] > best[select]:
                     best = {"epoch": epoch + 1, **summary}
                     ckpt.save_checkpoint(self.run_dir / "checkpoints" / "best", unwrap(net),
                                          {**meta_base, "epoch": epoch, "step": step, "metrics": summary,
@@ -322,23 +360,55 @@ class Trainer:
                            best["epoch"] if best else None, best, history)
 
     # -- helpers ------------------------------------------------------------------------------
-    def _validate(self, model: nn.Module, store: AssemblyStore, device: torch.device) -> dict[str, float]:
-        """Metrics of the whole validation split (the best checkpoint is chosen by its PA)."""
+    def _validate(self, model: nn.Module, stores: list[AssemblyStore], device: torch.device) -> dict[str, float]:
+        """Metrics of the whole validation split (the best checkpoint is chosen by its PA).
+
+        With a training mix, every dataset's validation split is scored; the summary's PA, CA, SR
+        and SCD are their means weighted by the mix weights, and ``PA@NAME`` etc. are each
+        dataset's own (NAME: the dataset directory's name).
+        """
+        if len(stores) == 1:
+            return self._validate_one(model, stores[0], device)
+        d = self.cfg.data
+        weights = d.mix_weights or [len(s.split(d.train_split)) for s in stores]
+        out: dict[str, float] = {}
+        totals: dict[str, float] = {}
+        used = 0.0
+        for store, w in zip(stores, weights, strict=True):
+            if len(store.split(d.val_split)) == 0 or w == 0:
+                continue
+            one = self._validate_one(model, store, device)
+            out.update({f"{k}@{store.root.name}": v for k, v in one.items()})
+            for k, v in one.items():
+                totals[k] = totals.get(k, 0.0) + w * v
+            used += w
+        out.update({k: v / used for k, v in totals.items()})
+        return out
+
+    def _validate_one(self, model: nn.Module, store: AssemblyStore, device: torch.device) -> dict[str, float]:
         from spaformer.engine.evaluator import evaluate_dataset
 
         d = self.cfg.data
+        summarize = getattr(model, "validation_summary", None)
+        if summarize is not None:
+            val = AssemblyDataset(store, d.val_split, d.order, self.cfg.train.seed, d.categories,
+                                  inputs=d.input_config(training=False))
+            loader = DataLoader(val, batch_size=self.cfg.train.eval_batch_size, collate_fn=collate)
+            model.eval()
+            return summarize(batch.to(device) for batch in loader)
         report = evaluate_dataset(make_predictor(model, device), store, d.val_split, d.order,
                                   batch_size=self.cfg.train.eval_batch_size, progress=False,
-                                  categories=d.categories, seed=self.cfg.train.seed)
+                                  categories=d.categories, seed=self.cfg.train.seed,
+                                  inputs=d.input_config(training=False))
         overall = report.summary["overall"]
         return {k: float(overall[k]) for k in ("PA", "CA", "SR", "SCD") if overall.get(k) is not None}
 
     def _bar(self, loader, epoch: int, ctx: DistributedContext):
         if not (self.cfg.train.progress and ctx.is_main):
             return loader
-        from tqdm.auto import tqdm
+        from spaformer.progress import progress_bar  # a line per 30 s when stderr is not a terminal
 
-        return tqdm(loader, desc=f"epoch {epoch + 1}/{self.cfg.train.epochs}", leave=False, dynamic_ncols=True)
+        return progress_bar(loader, desc=f"epoch {epoch + 1}/{self.cfg.train.epochs}", unit="batch")
 
     def _tensorboard(self, step: int):
         try:

@@ -77,11 +77,11 @@ class PartTokenizer(nn.Module):
         self.proj = nn.Linear(in_dim, cfg.d_model)
 
     def forward(self, batch: AssemblyBatch) -> Tensor:
-        parts = [self.encoder(batch.points)]
+        parts = [self.encoder(batch.input_points)]
         if self.cfg.order_encoding:
             parts.append(one_hot_encoding(batch.position, self.cfg.max_parts, "assembly step"))
         if self.cfg.symmetry_encoding:
-            parts.append(one_hot_encoding(batch.geo_ids, self.cfg.max_parts, "geometric group"))
+            parts.append(one_hot_encoding(batch.input_geo_ids, self.cfg.max_parts, "geometric group"))
         return self.proj(torch.cat(parts, dim=-1))
 
 

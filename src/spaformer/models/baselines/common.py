@@ -70,13 +70,13 @@ def check_part_count(batch: AssemblyBatch, max_parts: int) -> None:
 
 
 def group_index(batch: AssemblyBatch) -> tuple[Tensor, int]:
-    """Dense id (T,) long of every slot's (shape, geometric group), and the number of groups G.
+    """Dense id (T,) long of every slot's (shape, input group), and the number of groups G.
 
     Ids are numbered in order of (shape, group id); a singleton part is a group of its own.
     """
     if batch.num_parts == 0:
-        return torch.zeros(0, dtype=torch.long, device=batch.points.device), 0
-    geo = batch.geo_ids.to(batch.points.device).long()
+        return torch.zeros(0, dtype=torch.long, device=batch.input_points.device), 0
+    geo = batch.input_geo_ids.to(batch.input_points.device).long()
     key = batch.shape_index * (int(geo.max()) + 1) + geo
     _, inverse = torch.unique(key, return_inverse=True)
     return inverse, int(inverse.max()) + 1

@@ -100,7 +100,7 @@ class DGLModel(nn.Module):
         """The poses (T, 7) after every iteration, first to last."""
         cfg = self.cfg
         check_part_count(batch, cfg.max_parts)
-        h = self.part_encoder(batch.points)
+        h = self.part_encoder(batch.input_points)
         t = batch.num_parts
         inst = instance_encoding(batch, cfg.max_parts) if cfg.instance_encoding else h.new_zeros(t, 0)
         pose = torch.cat([h.new_zeros(t, 3), h.new_tensor([1.0, 0.0, 0.0, 0.0]).expand(t, 4)], dim=-1)

@@ -62,8 +62,8 @@ class GlobalModel(nn.Module):
     def forward(self, batch: AssemblyBatch) -> Tensor:
         check_part_count(batch, self.cfg.max_parts)
         shape = batch.shape_index
-        whole = segment_max(self.global_encoder(batch.points), shape, batch.batch_size)[shape]
-        parts = [self.part_encoder(batch.points), whole]
+        whole = segment_max(self.global_encoder(batch.input_points), shape, batch.batch_size)[shape]
+        parts = [self.part_encoder(batch.input_points), whole]
         if self.cfg.instance_encoding:
             parts.append(instance_encoding(batch, self.cfg.max_parts))
         return self.head(torch.cat(parts, dim=-1))

@@ -67,7 +67,7 @@ class LSTMModel(nn.Module):
     def forward(self, batch: AssemblyBatch) -> Tensor:
         check_part_count(batch, self.cfg.max_parts)
         offsets = batch.part_offsets
-        encoded, (h_n, c_n) = run_rnn(self.seq_encoder, self.part_encoder(batch.points), offsets)
+        encoded, (h_n, c_n) = run_rnn(self.seq_encoder, self.part_encoder(batch.input_points), offsets)
         decoded, _ = run_rnn(self.seq_decoder, encoded, offsets, (both_directions(h_n), both_directions(c_n)))
         if self.cfg.instance_encoding:
             decoded = torch.cat([decoded, instance_encoding(batch, self.cfg.max_parts)], dim=-1)

@@ -1,0 +1,56 @@
+# The general model: one SPAFormer for parts it has never seen (issue: real furniture).
+# Trained on a mix of the full synthetic benchmark (21 categories) and the flat-pack synthetic
+# furniture (fused parts, panels, drawers, plinths), with the model's inputs computed from part
+# geometry alone (spaformer.data.inputs) and the training
+# augmentations on: a fresh subset of 256 of each part's stored points every epoch, small jitter,
+# and part merging (touching parts fused, as in flat-pack furniture). Never trained on
+# ../shared/data/furniture_meshes (the real-furniture test set).
+#
+# Build the two datasets first (docs/results/real-furniture/README.md):
+#   spaformer data synth --preset full --out data/synthetic-full --workers 2
+#   spaformer data synth --preset flatpack --shapes 2000 --out data/synthetic-flatpack --workers 2
+# A ShapeAssembly set can join the mix (data.mix=[...]; see docs/shapeassembly.md).
+# Budget: an epoch is data.epoch_shapes / train.batch_size = 100 optimizer updates.
+name: general
+model:
+  name: spaformer
+  generator: parallel
+  max_parts: 20
+  pointnet_widths: [64, 128, 256]
+  feature_dim: 256
+  d_model: 256
+  num_layers: 4
+  num_heads: 8
+  ffn_dim: 512
+  dropout: 0.0
+  order_encoding: true
+  symmetry_encoding: true
+  relation_encoding: true
+data:
+  path: data/synthetic-full
+  mix: [data/synthetic-flatpack]
+  mix_weights: [0.65, 0.35]
+  epoch_shapes: 3200
+  order: diagonal
+  points_per_part: 256
+  resample: true
+  jitter: 0.003
+  merge_probability: 0.3
+  merge_max_members: 3
+  num_workers: 1
+optim:
+  lr: 1.0e-3
+  decay_every: 10
+  decay_factor: 0.8
+  grad_clip: 1.0
+loss:
+  translation: 1.0
+  rotation: 10.0
+  shape: 1.0
+  matching_points: 32
+train:
+  epochs: 150
+  batch_size: 32
+  val_every: 5
+  seed: 0
+  out_dir: runs/general
