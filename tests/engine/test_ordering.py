@@ -204,21 +204,12 @@ def test_order_search_keeps_the_most_consistent_assembly(with_predictor, tiny_sh
         OrderedPredictor(gt_predictor, OrderSpec("input"), search=2)
 
 
-def test_demo_object_assembles_the_same_whatever_the_file_order(tmp_path):
-    """The shipped quickstart pose model + an order predictor, on a real demo object's meshes."""
-    import shutil
-
-    from spaformer.engine.weights import shipped_checkpoint
-
-    pose = tmp_path / "quickstart"
-    shutil.copytree(shipped_checkpoint("quickstart"), pose)
-    order = _save(tmp_path / "order", "order_predictor", {"max_parts": 20, "pointnet_widths": [8, 16],
-                                                          "feature_dim": 16, "d_model": 16, "num_layers": 1,
-                                                          "num_heads": 2, "ffn_dim": 32})
-    attach_order_predictor(pose, order)
+def test_demo_object_assembles_the_same_whatever_the_file_order():
+    """The shipped quickstart weights (pose model + its order predictor) on a real demo object's meshes."""
     demo = Path(spaformer.__file__).parent / "assets" / "demo" / "table_benno_0141"
     files = sorted(demo.glob("part*.stl"))
-    asm = spaformer.load(pose)
+    asm = spaformer.load("quickstart")
+    assert asm.default_order == "predicted"
     a = asm.assemble(files, ground_truth=True)
     perm = [5, 2, 7, 0, 3, 6, 1, 4]
     b = asm.assemble([files[i] for i in perm], ground_truth=True)

@@ -34,7 +34,9 @@ def _strings(obj):
 def test_quickstart_is_shipped_and_builds_its_model():
     assert "quickstart" in shipped_names()
     d = shipped_checkpoint("quickstart")
-    assert sorted(p.name for p in d.iterdir()) == ["checkpoint.json", "model.safetensors"]
+    # The pose model and its order predictor (the default order of assemble and demo).
+    assert sorted(p.name for p in d.iterdir()) == ["checkpoint.json", "model.safetensors", "order_predictor"]
+    assert sorted(p.name for p in (d / "order_predictor").iterdir()) == ["checkpoint.json", "model.safetensors"]
     assert (d / "model.safetensors").stat().st_size < 8 * 2**20
     ck = load_checkpoint(d)
     model = ck.build_model()
