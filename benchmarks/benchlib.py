@@ -91,10 +91,12 @@ def random_batch(counts: Sequence[int], n_points: int, gen: torch.Generator) -> 
     q = torch.randn(t, 4, generator=gen)
     q = q / q.norm(dim=-1, keepdim=True)
     q = torch.where(q[:, :1] < 0, -q, q)
+    points = torch.randn(t, n_points, 3, generator=gen) * 0.3
+    geo = torch.cat([torch.arange(c) // 2 for c in counts])
     return AssemblyBatch(
-        points=torch.randn(t, n_points, 3, generator=gen) * 0.3,
+        points=points, input_points=points, input_geo_ids=geo,
         poses=torch.cat([torch.randn(t, 3, generator=gen) * 0.3, q], 1),
-        geo_ids=torch.cat([torch.arange(c) // 2 for c in counts]),
+        geo_ids=geo,
         sym=torch.zeros(t, 3, dtype=torch.bool),
         part_offsets=torch.tensor(np.concatenate([[0], np.cumsum(counts)]), dtype=torch.long),
         contacts=torch.zeros(0, 5), contact_offsets=torch.zeros(len(counts) + 1, dtype=torch.long),

@@ -7,7 +7,7 @@
    part encoder, transformer and pose head separately), the loss of a second batch after one Adam
    step, and the eval-mode predicted poses. Each must agree to ``--rtol`` (1e-3) relative: for a
    scalar ``|cuda - cpu| / |cpu|``, for poses ``||cuda - cpu|| / ||cpu||`` (Frobenius).
-2. Timings on CUDA: ``bench_train_step.train_steps`` (packed, padded, bf16; batch 16 and 128) and
+2. Timings on CUDA: ``bench_train_step.train_steps`` (packed, default, padded, bf16; batch 16 and 128) and
    ``bench_inference.inference_timings`` (batch 1 latency, batch 16/64/256 throughput).
 
 Prints tables, writes JSON (``--out``, default ``benchmarks/results/gpu_check.json``) and exits 1 when
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     train = []
     for s in train_sizes:
         for b in train_batches:
-            for v in ("packed", "padded", "bf16"):
+            for v in ("packed", "default", "padded", "bf16"):
                 try:
                     r = train_steps(s, b, points or POINTS[s], pool, VARIANTS[v], repeats, device=device)
                 except torch.cuda.OutOfMemoryError:

@@ -48,11 +48,18 @@ def chamfer(rec: dict[str, Any]) -> str:
 
 
 def train_step(rec: dict[str, Any]) -> str:
-    return md_table(["model", "batch", "variant", "params", "step (s)", "shapes/s", "vs packed",
-                     "first step (s)", "grad-norm rel diff", "loss rel diff"],
-                    [[r["size"], r["batch"], r["variant"], r["params"], r["step_s"], r["samples_per_s"],
-                      f"{r['speedup_vs_packed']:.2f}x", r["first_step_s"], f"{r['grad_norm_rel_diff']:.1e}",
-                      f"{r['loss_last_rel_diff']:.1e}"] for r in rec["results"]])
+    def opt(x: float | None, spec: str) -> str:  # absent when the run had no packed reference
+        return "-" if x is None else format(x, spec)
+
+    table = md_table(["model", "batch", "variant", "params", "step (s)", "shapes/s", "vs packed",
+                      "first step (s)", "grad-norm rel diff", "loss rel diff"],
+                     [[r["size"], r["batch"], r["variant"], r["params"], r["step_s"], r["samples_per_s"],
+                       opt(r["speedup_vs_packed"], ".2f") + ("x" if r["speedup_vs_packed"] is not None else ""),
+                       r["first_step_s"], opt(r["grad_norm_rel_diff"], ".1e"), opt(r["loss_last_rel_diff"], ".1e")]
+                      for r in rec["results"]])
+    if "peak_rss_mb" in rec:
+        table += f"\n\nPeak resident memory of the whole run: {rec['peak_rss_mb']:,.0f} MB."
+    return table
 
 
 def inference(rec: dict[str, Any]) -> str:

@@ -45,15 +45,22 @@ def test_train_step_quick(tmp_path, tiny_dataset_dir):
 
     out = tmp_path / "train_step.json"
     assert bench_train_step.main(["--quick", "--data", str(tiny_dataset_dir), "--variants", "padded", "bf16",
-                                  "--out", str(out)]) == 0
+                                  "default", "fused", "--out", str(out)]) == 0
     rec = load(out)
     rows = {r["variant"]: r for r in rec["results"]}
-    assert set(rows) == {"packed", "padded", "bf16"}  # packed is added as the reference
+    assert set(rows) == {"packed", "padded", "bf16", "default", "fused"}  # packed is added as the reference
     assert rows["packed"]["speedup_vs_packed"] == 1.0 and rows["packed"]["loss_last_rel_diff"] == 0.0
     for r in rows.values():
         assert r["samples_per_s"] == pytest.approx(r["batch"] / r["step_s"])
     assert 0 < rows["bf16"]["grad_norm_rel_diff"] < 0.05  # bf16 changes the numbers, a little
-    assert rec["machine"]["load_average_before"] and rec["process_cpu_s"] > 0
+    assert rows["fused"]["fused_pool"] and rows["fused"]["grad_norm_rel_diff"] < 1e-5  # same numbers
+    # default: the trainer's own resolution of TrainConfig() on this machine
+    from spaformer.engine.config import TrainConfig
+    from spaformer.engine.speed import resolve_bf16
+
+    assert rows["default"]["bf16"] == resolve_bf16(TrainConfig().bf16, torch.device("cpu"))[0]
+    assert rows["default"]["fused_pool"] == TrainConfig().fused_pointnet_pool
+    assert rec["machine"]["load_average_before"] and rec["process_cpu_s"] > 0 and rec["peak_rss_mb"] > 10
 
 
 def test_inference_quick(tmp_path, tiny_dataset_dir):
