@@ -13,7 +13,10 @@
 * **Bounded parallelism** (:func:`check_parallelism`): at most ``PARALLEL_PER_CORE`` (4) worker
   processes or threads per CPU core for any ``--workers`` / ``threads`` / ``num_workers``.
 * **Bounded sizes**: at most ``MAX_POINTS_PER_PART`` points per part (:func:`check_points_per_part`);
-  a ``.npy`` whose header claims more than the file holds is refused (:func:`check_npy_size`).
+  a ``.npy`` whose header claims more than the file holds is refused (:func:`check_npy_size`); seeds
+  are 0 .. ``MAX_SEED`` (:func:`check_seed`).
+* **Saying what a path is** (:func:`what_is`, :func:`not_a_file`, :func:`not_a_dir`): an input that
+  exists but is a directory, a FIFO or a device is reported as such, never as "missing".
 * **One writer at a time** (:class:`DirLock`): an advisory ``flock`` on ``<dir>/.spaformer.lock``
   held while a command writes a run or report directory; a second writer fails at once with a
   one-line error instead of interleaving files.
@@ -248,6 +251,64 @@ def check_points_per_part(n: int, where: str) -> int:
     if n > MAX_POINTS_PER_PART:
         raise ValueError(f"{where} {n}: more than {MAX_POINTS_PER_PART:,} points per part (the paper uses 1,000)")
     return n
+
+
+MAX_SEED = 2**32 - 1  # every generator spaformer seeds (numpy, torch, random) takes 0 .. 2**32 - 1
+
+
+def check_seed(value: int, where: str) -> int:
+    """Refuse a seed outside 0 .. ``MAX_SEED``; ValueError naming ``where`` (a flag or config key)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+        raise ValueError(f"{where}: a seed must be an integer from 0 to {MAX_SEED}, got {value!r}")
+    return value
+
+
+def what_is(path: str | os.PathLike) -> str:
+    """What is at ``path``, in words: ``"does not exist"``, ``"is a broken symbolic link"``, ``"is a
+    directory"``, ``"is a FIFO (named pipe)"``, ``"is a character device"``, ``"is a block device"``,
+    ``"is a socket"`` or ``"is a regular file"``. Only ``stat`` is used (opening a FIFO would block)."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):  # NotADirectoryError: a parent is a file, FIFO, ...
+        return "is a broken symbolic link" if os.path.islink(path) else "does not exist"
+    except OSError as e:
+        return f"cannot be examined ({e.strerror or e})"
+    for test, words in ((stat.S_ISREG, "is a regular file"), (stat.S_ISDIR, "is a directory"),
+                        (stat.S_ISFIFO, "is a FIFO (named pipe)"), (stat.S_ISCHR, "is a character device"),
+                        (stat.S_ISBLK, "is a block device"), (stat.S_ISSOCK, "is a socket")):
+        if test(mode):
+            return words
+    return "is not a regular file"
+
+
+def _a(noun: str) -> str:
+    """``noun`` with its indefinite article: "a split file", "an order file", "an HDF5 file"."""
+    return f"{'an' if noun[0] in 'aeiou' or noun.startswith('HDF') else 'a'} {noun}"
+
+
+def not_a_file(path: str | os.PathLike, what: str = "file", missing: str | None = None) -> str | None:
+    """None when ``path`` is a regular file (or a link to one), else ``"PATH: WHY"`` for an error, e.g.
+    ``"data/meta.json: is a directory, not a regular file"`` or ``"x.npy: file does not exist"``
+    (``"PATH: MISSING"`` when nothing is there and ``missing`` is given, e.g. ``"level file missing"``)."""
+    words = what_is(path)
+    if words == "is a regular file":
+        return None
+    if words == "does not exist" and missing is not None:
+        return f"{path}: {missing}"
+    if words in ("does not exist", "is a broken symbolic link") or words.startswith("cannot"):
+        return f"{path}: {what} {words}"
+    return f"{path}: {words}, not {_a(what if what != 'file' else 'regular file')}"
+
+
+def not_a_dir(path: str | os.PathLike, what: str = "directory") -> str | None:
+    """None when ``path`` is a directory (or a link to one), else ``"PATH: not a WHAT (it WHY)"``, e.g.
+    ``"x: not a dataset directory (it is a FIFO (named pipe))"``."""
+    words = what_is(path)
+    if words == "is a directory":
+        return None
+    return f"{path}: not {_a(what)} (it {words})"
 
 
 def check_npy_size(path: str | os.PathLike) -> None:

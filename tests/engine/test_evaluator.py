@@ -17,8 +17,9 @@ from spaformer.scoring.predictors import NoisyGT, gt_predictor, identity_predict
 @pytest.fixture(scope="module")
 def store(tmp_path_factory, hand):
     """Test split: a table (5 parts, 4 identical legs), a shelf of 11 identical boards stacked face
-    to face (the only shape of more than 10 parts), two touching boxes. Train: a moved and scaled
-    copy of the table (the same record after normalisation) and the two boxes."""
+    to face (the only shape of more than 10 parts), two touching boxes. Train: moved and scaled
+    copies of the table and of the boxes (the same records after normalisation; a shape is in one
+    split only)."""
     cfg = BuildConfig(n_points=hand.GRID ** 3)
     legs = ["top", "leg", "leg", "leg", "leg"]
     table = hand.table_parts()
@@ -29,8 +30,10 @@ def store(tmp_path_factory, hand):
                        sem_labels=legs, config=cfg),
         build_assembly(shelf, shape_id="shelf", category="Shelf", config=cfg),
         build_assembly(hand.touching_boxes(), shape_id="boxes", category="Box", config=cfg),
+        build_assembly([p * 1.5 + 2.0 for p in hand.touching_boxes()], shape_id="boxes_train", category="Box",
+                       config=cfg),
     ]
-    splits = {"train": ["table_train", "boxes"], "test": ["table", "shelf", "boxes"]}
+    splits = {"train": ["table_train", "boxes_train"], "test": ["table", "shelf", "boxes"]}
     return open_dataset(write_dataset(tmp_path_factory.mktemp("eval") / "ds", shapes, splits))
 
 
@@ -87,7 +90,7 @@ def test_paper_compat_lowers_scd_of_a_mixed_batch(store):
 def test_mean_pose_recovers_translations_of_a_seen_layout(store):
     predict = parse_predictor("mean-pose", store)
     report = evaluate_dataset(predict, store, "test", categories=["Table", "Box"], progress=False)
-    # The train table and boxes are the same records as the test ones: their mean translations are
+    # The train table and boxes are (after normalisation) the same records as the test ones: their mean translations are
     # the test GT translations; only the rotations (identity) differ.
     assert report.summary["overall"]["trans_rmse"] == pytest.approx(0.0, abs=1e-6)
     assert report.summary["overall"]["shapes"] == 2

@@ -156,7 +156,7 @@ def test_evaluate_replaces_a_report_as_a_whole_and_deletes_nothing_else(trained_
 
 
 def test_dataset_overwrite_replaces_only_a_dataset(tiny_shapes, tmp_path):
-    splits = {"train": ["table_a"], "val": ["table_b"], "test": ["table_b"]}
+    splits = {"train": ["table_a"], "test": ["table_b"]}
     out = write_dataset(tmp_path / "ds", tiny_shapes[:2], splits)
     write_dataset(out, tiny_shapes[:2], splits, overwrite=True)  # a dataset: replaced
     (out / "notes.txt").write_text("mine")

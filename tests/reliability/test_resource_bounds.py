@@ -3,6 +3,7 @@ anything is allocated, with one-line errors."""
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -118,3 +119,33 @@ def test_a_dgl_contact_matrix_whose_header_claims_298_gib_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"pairs_with_contact_points_1_level3.npy: its header claims an array of "
                                          r"shape \(20000, 20000, 200\) \(320,000,000,000 bytes\)"):
         load_pickled_npy(forged, trust_pickle=False)
+
+
+def _argparse_error(capsys, *args: object) -> tuple[int, str]:
+    """Run ``spaformer ARGS`` expecting an argument error: (exit code, stripped stderr)."""
+    from spaformer.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    return int(exc.value.code), capsys.readouterr().err.strip()
+
+
+@pytest.mark.parametrize("command", [["data", "synth", "--preset", "tiny", "--quiet"], ["data", "meshes", "meshes"]])
+def test_build_points_beyond_the_limit_are_refused_before_any_work(tmp_path, capsys, command):
+    (tmp_path / "meshes").mkdir()
+    out = tmp_path / "ds"
+    code, err = _argparse_error(capsys, *command, "--out", out, "--workers", 1, "--points",
+                                safety.MAX_POINTS_PER_PART + 1)
+    assert code == 2 and "\n" not in err, err
+    assert f"error: argument --points: {safety.MAX_POINTS_PER_PART + 1}: more than 100,000 points per part" in err, err
+    assert_nothing_left(out)
+
+
+def test_build_points_limit_by_hand():
+    from spaformer.cli.options import points_per_part
+
+    assert points_per_part("100000") == 100_000 == safety.MAX_POINTS_PER_PART
+    for text, words in [("100001", "more than 100,000"), ("0", "must be >= 1, got 0"), ("1e9", "got '1e9'")]:
+        with pytest.raises(argparse.ArgumentTypeError, match=words):
+            points_per_part(text)

@@ -208,7 +208,7 @@ def test_resume_on_other_data_is_refused_but_the_same_data_moved_is_allowed(one_
                                                                            tiny_shapes, tmp_path, cli):
     from spaformer.data.store import write_dataset
 
-    other = write_dataset(tmp_path / "other", tiny_shapes[:3], {"train": ["table_a"], "val": ["table_b"],
+    other = write_dataset(tmp_path / "other", tiny_shapes[:3], {"train": ["table_a"], "val": ["pair_a"],
                                                                 "test": ["table_b"]})
     res = _train(cli, other, one_epoch_run, "train.epochs=2", "--resume")
     assert_one_line_error(res, "train", "data.path:", str(other))

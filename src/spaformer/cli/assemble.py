@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spaformer.cli.options import add_device
+from spaformer import safety
+from spaformer.cli.options import add_device, seed
 
 
 def register(subparsers) -> None:
@@ -34,7 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory (written atomically)")
     p.add_argument("--points", type=int, default=None,
                    help="points per part (default: the checkpoint's training data)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the surface sampling of meshes")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the surface sampling of meshes")
     p.add_argument("--gt", action="store_true",
                    help="the parts are given in their assembled pose: also score each part against it")
     add_device(p)
@@ -55,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     if args.order is not None:
         order = args.order
     elif args.order_file is not None:
-        if not args.order_file.is_file():
-            raise FileNotFoundError(f"{args.order_file}: order file does not exist")
+        if (problem := safety.not_a_file(args.order_file, "order file")) is not None:
+            raise FileNotFoundError(problem)
         order = ",".join(map(str, parse_order(args.order_file.read_text(), n, str(args.order_file)).tolist()))
     assembler = load(args.checkpoint, n_points=args.points, device=args.device)
     if n > assembler.max_parts:

@@ -72,8 +72,13 @@ def run(args: argparse.Namespace) -> int:
         data = args.data
         if data is None and suite.data:
             if not (Path(suite.data) / "meta.json").is_file():
-                raise FileNotFoundError(f"suite {suite.name!r} runs on {suite.data}, which does not exist "
-                                        f"(or give --data DIR); {suite.data_hint}")
+                from spaformer import safety
+
+                what = safety.what_is(suite.data)
+                why = ("which does not exist" if what == "does not exist" else "which holds no meta.json"
+                       if what == "is a directory" else f"which {what}, not a dataset directory")
+                raise FileNotFoundError(f"suite {suite.name!r} runs on {suite.data}, {why} (or give --data DIR); "
+                                        f"{suite.data_hint}")
             data = suite.data
         if data is None and suite.quick:
             from spaformer.data.synthetic.presets import default_dataset_dir, ensure_quickstart_dataset

@@ -12,7 +12,14 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from spaformer.cli.options import DEFAULT_MAX_PARTS, DEFAULT_POINTS_PER_PART, add_no_progress, comma_list
+from spaformer.cli.options import (
+    DEFAULT_MAX_PARTS,
+    DEFAULT_POINTS_PER_PART,
+    add_no_progress,
+    comma_list,
+    points_per_part,
+    seed,
+)
 
 if TYPE_CHECKING:  # the importers (torch, scipy, trimesh) load when a command runs, not for --help
     from spaformer.data.importers.common import BuildSettings
@@ -28,14 +35,14 @@ def _default_workers() -> int:
 def _add_build_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, type=Path, help="output dataset directory")
     p.add_argument(
-        "--points", type=int, default=DEFAULT_POINTS_PER_PART, help="points per part (default 1000)"
+        "--points", type=points_per_part, default=DEFAULT_POINTS_PER_PART, help="points per part (default 1000)"
     )
     p.add_argument(
         "--max-parts", type=int, default=DEFAULT_MAX_PARTS, help="drop shapes with more parts (default 20)"
     )
     p.add_argument(
         "--seed",
-        type=int,
+        type=seed,
         default=0,
         help="sampling seed (each shape's generator is fixed by it and the shape id)",
     )

@@ -7,7 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from spaformer.cli.options import DEFAULT_MAX_PARTS, SHAPEASSEMBLY_CATEGORIES, add_no_progress
+from spaformer import safety
+from spaformer.cli.options import DEFAULT_MAX_PARTS, SHAPEASSEMBLY_CATEGORIES, add_no_progress, points_per_part
 
 REPORT_NAME = "report.json"  # mirrors spaformer.data.importers.shapeassembly.importer.REPORT_NAME
 
@@ -44,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "splits by anno_id, instead of ShapeAssembly's")
     p.add_argument("--categories", type=_categories, default=tuple(SHAPEASSEMBLY_CATEGORIES),
                    help="comma-separated subset of chair,table,storage (default: all)")
-    p.add_argument("--points", type=int, default=1000, help="points per part (default 1000)")
+    p.add_argument("--points", type=points_per_part, default=1000, help="points per part (default 1000)")
     p.add_argument("--max-parts", type=int, default=DEFAULT_MAX_PARTS,
                    help=f"drop shapes with more parts (default {DEFAULT_MAX_PARTS})")
     p.add_argument("--limit", type=int, default=None, metavar="N",
@@ -68,9 +69,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give --splits or --partnet-splits, not both")
     if args.partnet_splits is None and splits_dir is None:
         splits_dir = args.programs_dir / ".." / "data_splits"
-        if not splits_dir.is_dir():
-            raise FileNotFoundError(f"no --splits or --partnet-splits given and the default {splits_dir} "
-                                    f"does not exist")
+        if (problem := safety.not_a_dir(splits_dir)) is not None:
+            raise FileNotFoundError(f"no --splits or --partnet-splits given and the default {problem}")
     bar = progress_bar(desc="shapeassembly", unit="program", disable=args.no_progress)
     start = time.perf_counter()
     try:

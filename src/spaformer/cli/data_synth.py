@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from spaformer.cli.options import SYNTH_PRESETS, add_no_progress
+from spaformer.cli.options import SYNTH_PRESETS, add_no_progress, points_per_part, seed
 
 if TYPE_CHECKING:  # the data code (torch, scipy) loads when a command runs, not for --help
     from spaformer.data.store import AssemblyStore
@@ -39,10 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="output directory (default: $SPAFORMER_DATA or ./data/synthetic-quickstart for the "
         "quickstart preset, ./data/synthetic-PRESET otherwise)",
     )
-    p.add_argument("--seed", type=int, default=None, help="dataset seed (default: the preset's, 0)")
+    p.add_argument("--seed", type=seed, default=None, help="dataset seed (default: the preset's, 0)")
     p.add_argument("--shapes", type=int, default=None, help="total number of shapes (default: the preset's)")
     p.add_argument("--categories", default=None, help="comma-separated categories (default: all 21)")
-    p.add_argument("--points", type=int, default=None, help="points per part (default: the preset's)")
+    p.add_argument("--points", type=points_per_part, default=None, help="points per part (default: the preset's)")
     p.add_argument(
         "--flatpack-share",
         type=float,

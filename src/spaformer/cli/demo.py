@@ -22,7 +22,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from spaformer.cli.options import add_device
+from spaformer.cli.options import add_device, seed
 from spaformer.engine.weights import DEFAULT_WEIGHTS  # light: no torch
 
 if TYPE_CHECKING:  # the engine (torch) is imported when the demo runs, not for --help
@@ -179,7 +179,7 @@ def register(subparsers) -> None:
     p.add_argument("--weights", default=DEFAULT_WEIGHTS,
                    help=f"name of shipped weights or a checkpoint path (default: {DEFAULT_WEIGHTS})")
     p.add_argument("--objects", default=None, help="comma-separated demo objects to run (default: all)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random part motions and the sampling")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the random part motions and the sampling")
     add_device(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out directory")
     p.set_defaults(func=run)

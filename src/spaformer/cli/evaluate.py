@@ -28,6 +28,7 @@ from spaformer.cli.options import (
     add_no_progress,
     add_overwrite,
     comma_list,
+    seed,
 )
 
 POSES_NAME = "poses.json"
@@ -77,7 +78,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--save-poses", action="store_true",
                    help=f"also write {POSES_NAME}: each shape's predicted poses [tx,ty,tz,qw,qx,qy,qz] in the "
                         f"on-disk part order")
-    p.add_argument("--seed", type=int, default=0, help="seed of noisy-gt and of the matching's point subset")
+    p.add_argument("--seed", type=seed, default=0, help="seed of noisy-gt and of the matching's point subset")
     p.add_argument("--match-points", type=int, default=100,
                    help="points per part for the matching cost; 0 = all points (default 100)")
     p.add_argument("--jobs", type=int, default=1, help="batches scored at once, in threads (default 1)")

@@ -41,6 +41,37 @@ def add_device(p: argparse.ArgumentParser, what: str = "the model") -> None:
                         f"available, else CPU)")
 
 
+def seed(text: str) -> int:
+    """A ``--seed`` value: an integer from 0 to ``safety.MAX_SEED`` (an argparse error naming the flag)."""
+    from spaformer import safety  # standard library only
+
+    try:
+        value: int | str = int(text)
+    except ValueError:
+        value = text
+    try:
+        return safety.check_seed(value, "the value")  # type: ignore[arg-type]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("the value: ")) from None
+
+
+def points_per_part(text: str) -> int:
+    """A ``--points`` value of a dataset build: 1 .. ``safety.MAX_POINTS_PER_PART`` (an argparse error
+    naming the flag otherwise), checked before anything is sampled."""
+    from spaformer import safety  # standard library only
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of points per part, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"points per part must be >= 1, got {n}")
+    try:
+        return safety.check_points_per_part(n, "")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).strip()) from None
+
+
 def add_no_progress(p: argparse.ArgumentParser) -> None:
     """``--no-progress``: the same flag, with the same words, in every command that shows a bar."""
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -219,6 +219,12 @@ def _write_into(tmp: Path, assemblies, splits, source, on_shape) -> None:
         if unknown:
             raise InvalidAssemblyError(f"split {name!r} names {len(unknown)} unknown shape ids, e.g. "
                                        f"{unknown[0]!r}")
+    split_of: dict[str, str] = {}
+    for name in (n for n in SPLIT_NAMES if n in splits):  # what open_dataset refuses is never written
+        for sid in splits[name]:
+            if split_of.setdefault(sid, name) != name:
+                raise InvalidAssemblyError(f"shape id {sid!r} is in splits {split_of[sid]!r} and {name!r}; a shape "
+                                           f"may be in one of {', '.join(SPLIT_NAMES)} only")
     part_offsets = np.concatenate([[0], np.cumsum(part_counts)]).astype(np.int64)
     contact_offsets = np.concatenate([[0], np.cumsum(contact_counts)]).astype(np.int64)
     arrays = {
@@ -258,8 +264,8 @@ def _write_into(tmp: Path, assemblies, splits, source, on_shape) -> None:
 
 
 def _load_json(path: Path) -> Any:
-    if not path.is_file():
-        raise DatasetFormatError(f"{path}: missing")
+    if (problem := safety.not_a_file(path, missing="missing")) is not None:
+        raise DatasetFormatError(problem)
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
@@ -267,8 +273,8 @@ def _load_json(path: Path) -> Any:
 
 
 def _load_npy(path: Path, dtype: np.dtype, shape: tuple[int | None, ...]) -> np.ndarray:
-    if not path.is_file():
-        raise DatasetFormatError(f"{path}: missing")
+    if (problem := safety.not_a_file(path, missing="missing")) is not None:
+        raise DatasetFormatError(problem)
     try:
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
     except (ValueError, EOFError, OSError) as e:
@@ -294,8 +300,8 @@ class AssemblyStore:
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
         self._hash: str | None = None
-        if not self.root.is_dir():
-            raise DatasetFormatError(f"{self.root}: not a dataset directory (does not exist)")
+        if (problem := safety.not_a_dir(self.root, "dataset directory")) is not None:
+            raise DatasetFormatError(problem)
         meta = _load_json(self.root / "meta.json")
         if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
             raise DatasetFormatError(f"{self.root / 'meta.json'}: not a {FORMAT_NAME} dataset")
@@ -350,6 +356,24 @@ class AssemblyStore:
         n_labels = max(len(self.sem_labels), 1)
         if len(self.sem_ids) and (self.sem_ids.max() >= n_labels or self.sem_ids.min() < 0):
             raise DatasetFormatError(f"{r / 'sem_ids.npy'}: ids outside the label list of meta.json")
+        self._check_splits_disjoint()
+
+    def _check_splits_disjoint(self) -> None:
+        """Refuse a shape id in two of the train/val/test splits (a test shape trained on, or
+        validated on, would score what was learnt by heart). Other split files (subsets a user made,
+        e.g. ``test_small``) may overlap anything. Reading the splits also validates them."""
+        first: dict[str, str] = {}
+        for name in SPLIT_NAMES:
+            if not os.path.lexists(self.root / "splits" / f"{name}.txt"):
+                continue
+            for i in self.split(name):
+                sid = self.shape_ids[int(i)]
+                if sid in first:
+                    splits = self.root / "splits"
+                    raise DatasetFormatError(f"{splits / (first[sid] + '.txt')} and {splits / (name + '.txt')} "
+                                             f"both list shape id {sid!r}; a shape may be in one of "
+                                             f"{', '.join(SPLIT_NAMES)} only")
+                first[sid] = name
 
     def __len__(self) -> int:
         return len(self.shape_ids)
@@ -390,6 +414,8 @@ class AssemblyStore:
         """Indices (int64) of the shapes of split ``name``, in the file's order."""
         path = self.root / "splits" / f"{name}.txt"
         if not path.is_file():
+            if os.path.lexists(path):  # a folder, FIFO, device or broken link: say so, never "no split"
+                raise DatasetFormatError(str(safety.not_a_file(path, "split file")))
             raise DatasetFormatError(f"{self.root}: no split {name!r} (has: {', '.join(self.split_names())})")
         try:
             text = path.read_bytes().decode("utf-8")

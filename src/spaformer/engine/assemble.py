@@ -107,11 +107,11 @@ def read_part(path: str | os.PathLike) -> PartInput:
     DegenerateGeometryError naming the file."""
     p = Path(path)
     ext = p.suffix.lower()
+    if (problem := safety.not_a_file(p, "part file")) is not None:  # a folder, FIFO or device: say so
+        raise PartFormatError(problem)
     if ext not in PART_EXTENSIONS:
         raise PartFormatError(f"{p}: unknown part format {ext or '(no extension)'!r}; expected one of "
                               f"{', '.join(PART_EXTENSIONS)}")
-    if not p.is_file():
-        raise PartFormatError(f"{p}: part file does not exist")
     if ext in (".npy", ".xyz"):
         return PartInput(p.name, None, _read_cloud_file(p), str(path))
     if ext == ".ply":

@@ -48,6 +48,7 @@ from safetensors.torch import load_file
 from safetensors.torch import save as safetensors_bytes
 from torch import nn
 
+from spaformer import safety
 from spaformer.data.orders import ORDER_PATTERNS
 from spaformer.models.registry import build_model, make_model_config
 from spaformer.provenance import provenance
@@ -304,6 +305,8 @@ def resolve_checkpoint_dir(path: str | os.PathLike) -> Path:
             return newest_complete(d) or (d if d in written else written[0])  # incomplete: the reader says why
     if not p.exists():
         raise CheckpointError(f"{p}: no such checkpoint or run directory")
+    if not p.is_dir():  # a FIFO, a device, a plain file: say what it is
+        raise CheckpointError(f"{p}: not a spaformer checkpoint or run directory (it {safety.what_is(p)})")
     if p.is_dir() and not os.access(p, os.R_OK | os.X_OK):
         raise CheckpointError(f"{p}: cannot be read (permission denied)")
     raise CheckpointError(f"{p}: not a spaformer checkpoint (no checkpoint.json) nor a run directory")

@@ -23,7 +23,7 @@ import yaml
 from spaformer.data.augment import MergeConfig
 from spaformer.data.inputs import InputConfig
 from spaformer.data.orders import ORDER_PATTERNS
-from spaformer.safety import check_parallelism
+from spaformer.safety import MAX_SEED, check_parallelism, not_a_file
 
 
 class ConfigError(ValueError):
@@ -172,6 +172,8 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"train.threads must be >= 1 or null, got {self.threads}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"train.seed must be an integer from 0 to {MAX_SEED}, got {self.seed}")
         if self.threads is not None:
             check_parallelism(self.threads, "train.threads")
         if not (isinstance(self.bf16, bool) or self.bf16 == "auto"):
@@ -358,6 +360,8 @@ def resolve_config_path(name: str | os.PathLike) -> Path:
     if builtin.is_file():
         return builtin
     known = sorted(str(f.relative_to(BUILTIN_CONFIG_DIR).with_suffix("")) for f in BUILTIN_CONFIG_DIR.rglob("*.yaml"))
+    if os.path.lexists(p):  # a folder, FIFO or device: say what it is, not "does not exist"
+        raise ConfigError(f"config file {not_a_file(p)}")
     raise ConfigError(f"config file {p} does not exist and is not a built-in config{_suggest(str(name), known)} "
                       f"(built-in: {', '.join(known)})")
 

@@ -75,8 +75,15 @@ def canonical_frame(points: np.ndarray, name: str = "points") -> CanonicalFrame:
     scale = float(np.abs(centered).max())
     if scale == 0.0:
         raise DegenerateGeometryError(f"{name}: all {len(pts)} points are the same point")
-    cov = centered.T @ centered / len(pts)
-    variances, vecs = np.linalg.eigh(cov)
+    with np.errstate(over="ignore", invalid="ignore"):
+        cov = centered.T @ centered / len(pts)
+    if not np.isfinite(cov).all():  # squares past float64's range: eigh would fail to converge
+        raise DegenerateGeometryError(f"{name}: coordinates up to {scale:.3g} from the part's centre are too large "
+                                      f"to compute its frame (their squares overflow); rescale the part")
+    try:
+        variances, vecs = np.linalg.eigh(cov)
+    except np.linalg.LinAlgError as e:
+        raise DegenerateGeometryError(f"{name}: no canonical frame ({e})") from e
     vecs = _settle_isotropic_planes(centered, variances, vecs)
     proj = centered @ vecs
     lo, hi = proj.min(axis=0), proj.max(axis=0)

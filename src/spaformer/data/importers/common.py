@@ -98,8 +98,8 @@ def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
     path = Path(path)
-    if not path.is_file():
-        raise MeshReadError(f"{path}: mesh file does not exist")
+    if (problem := safety.not_a_file(path, "mesh file")) is not None:
+        raise MeshReadError(problem)
     try:
         loaded = trimesh.load(str(path), process=False)
     except ImportError as e:  # trimesh's fallback parsers need optional packages
@@ -157,6 +157,21 @@ def sample_part_points(
 def shape_rng(seed: int, shape_id: str) -> np.random.Generator:
     """The random generator of one shape: fixed by the build seed and the shape id alone."""
     return np.random.default_rng([seed, zlib.crc32(shape_id.encode())])
+
+
+def is_utf8_name(name: str | os.PathLike) -> bool:
+    """Whether a file or folder name (as Python decodes it from the OS) is valid UTF-8 text; a name
+    that is not holds lone surrogates (PEP 383) and cannot be written to JSON, a report or a terminal."""
+    try:
+        os.fspath(name).encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def printable_name(name: str | os.PathLike) -> str:
+    """A path or name for messages and reports: its bytes as UTF-8, undecodable bytes as ``\\xff``."""
+    return os.fsencode(name).decode("utf-8", "backslashreplace")
 
 
 def natural_key(name: str) -> tuple:
@@ -217,8 +232,8 @@ def load_pickled_npy(path: str | os.PathLike, trust_pickle: bool, what: str = "t
     numpy-only unpickler. A 0-d object array is unwrapped (``.item()``).
     """
     path = Path(path)
-    if not path.is_file():
-        raise SourceFormatError(f"{path}: file does not exist")
+    if (problem := safety.not_a_file(path)) is not None:
+        raise SourceFormatError(problem)
     with open(path, "rb") as f:
         try:
             version = np.lib.format.read_magic(f)
@@ -245,8 +260,8 @@ def load_pickled_npy(path: str | os.PathLike, trust_pickle: bool, what: str = "t
 def load_pickle(path: str | os.PathLike, trust_pickle: bool, what: str = "this file") -> Any:
     """A plain pickle file (e.g. SPAFormer's id -> row map); needs ``trust_pickle`` (numpy-only)."""
     path = Path(path)
-    if not path.is_file():
-        raise SourceFormatError(f"{path}: file does not exist")
+    if (problem := safety.not_a_file(path)) is not None:
+        raise SourceFormatError(problem)
     if not trust_pickle:
         raise _untrusted(path, what)
     return _unpickle(path.read_bytes(), path)
@@ -631,7 +646,7 @@ def work_dir_of(out_dir: Path) -> Path:
 def cache_key(shape_id: str) -> str:
     """A file-name-safe key of a shape id, unique per id (readable prefix + hash)."""
     safe = re.sub(r"[^A-Za-z0-9._-]+", "_", shape_id)[:80]
-    return f"{safe}-{hashlib.sha1(shape_id.encode()).hexdigest()[:10]}"
+    return f"{safe}-{hashlib.sha1(shape_id.encode('utf-8', 'surrogateescape')).hexdigest()[:10]}"
 
 
 def fingerprint(inputs: Sequence[str]) -> str:
@@ -649,7 +664,7 @@ def fingerprint(inputs: Sequence[str]) -> str:
             items.append(f"{raw}:{st.st_size}:{st.st_mtime_ns}")
         else:
             items.append(f"{raw}:missing")
-    return hashlib.sha1("\n".join(items).encode()).hexdigest()
+    return hashlib.sha1("\n".join(items).encode("utf-8", "surrogateescape")).hexdigest()  # any file name
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from spaformer import safety
 from spaformer.data.importers.common import (
     Drop,
     ImportResult,
@@ -60,8 +61,8 @@ class DGLConfig:
 def find_split_lists(root: Path) -> dict[tuple[str, str], Path]:
     """{(category, split): path} of the ``<Cat>[_filtered].<split>.npy`` files in ``root``."""
     root = Path(root)
-    if not root.is_dir():
-        raise SourceFormatError(f"{root}: not a directory")
+    if (problem := safety.not_a_dir(root)) is not None:
+        raise SourceFormatError(problem)
     found: dict[tuple[str, str], Path] = {}
     for path in sorted(root.iterdir()):
         m = _SPLIT_FILE.match(path.name)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spaformer import safety
 from spaformer.data.importers.common import (
     MESH_EXTENSIONS,
     BuildSettings,
@@ -39,7 +40,9 @@ from spaformer.data.importers.common import (
     ShapeJob,
     SourceFormatError,
     TooManyPartsError,
+    is_utf8_name,
     natural_key,
+    printable_name,
     run_build,
     sample_part_points,
     shape_rng,
@@ -98,8 +101,8 @@ def is_mesh_file(path: Path) -> bool:
 def find_objects(root: Path) -> list[Path]:
     """Object folders under ``root`` (folders that directly hold mesh files; links followed), sorted."""
     root = Path(root)
-    if not root.is_dir():
-        raise SourceFormatError(f"{root}: mesh root is not a directory")
+    if (problem := safety.not_a_dir(root, "mesh root directory")) is not None:
+        raise SourceFormatError(problem)
     found, seen = [], set()
     for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
         real = os.path.realpath(dirpath)
@@ -116,8 +119,12 @@ def find_objects(root: Path) -> list[Path]:
 def part_files(obj_dir: Path) -> list[Path]:
     """An object's part meshes in natural order of their names. A mesh name that is not a regular
     file (a FIFO, a device, a link to one, a folder, a broken link) is refused, never skipped: the
-    shape would silently be built with fewer parts."""
+    shape would silently be built with fewer parts. A mesh name that is not UTF-8 is refused naming
+    the folder (part names go into the dataset's ``shapes.json``)."""
     for p in obj_dir.iterdir():
+        if p.suffix.lower() in MESH_EXTENSIONS and not is_utf8_name(p.name):
+            raise SourceFormatError(f"{printable_name(obj_dir)}: holds a mesh file whose name is not UTF-8 text "
+                                    f"('{printable_name(p.name)}'); rename it")
         if p.suffix.lower() in MESH_EXTENSIONS and not p.is_file():
             kind = ("a broken link" if p.is_symlink() and not p.exists() else "a folder" if p.is_dir()
                     else "not a regular file (a FIFO, socket or device, or a link to one)")
@@ -151,6 +158,8 @@ def read_order(path: Path, names: Sequence[str]) -> list[int]:
 def build_object(job: ShapeJob) -> Assembly:
     """The record of one object folder (runs in a worker). Raises SHAPE_ERRORS for a bad object."""
     a = job.args
+    if a.get("bad_name"):  # found by plan_meshes: the folder's name cannot become a shape id
+        raise SourceFormatError(a["bad_name"])
     obj_dir = Path(a["dir"])
     files = part_files(obj_dir)
     if len(files) > a["max_parts"]:
@@ -221,9 +230,16 @@ def plan_meshes(config: MeshFolderConfig) -> tuple[list[ShapeJob], dict[str, Any
         rel = d.relative_to(root).as_posix()
         sid = rel if rel != "." else root.absolute().name
         category = config.category or (d.absolute().parent.name or "object")
+        bad = next((n for n in (*Path(sid).parts, category) if not is_utf8_name(n)), None)
+        if bad is not None:  # its shape is dropped (reported) by build_object, the others are built
+            sid, category = printable_name(sid), printable_name(category)
+            message = (f"{printable_name(d)}: the folder name '{printable_name(bad)}' is not UTF-8 text (shape ids "
+                       f"and categories are folder names); rename it")
+            jobs.append(ShapeJob(sid, category, inputs=(), args={"bad_name": message}))
+            continue
         for f in sorted(d.iterdir()):
             if f.is_file() and not is_mesh_file(f) and f.name != ORDER_FILE:
-                ignored.append(f"{sid}/{f.name}")
+                ignored.append(f"{sid}/{printable_name(f.name)}")
         jobs.append(
             ShapeJob(
                 sid,

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spaformer import safety
 from spaformer.data.categories import CATEGORIES
 from spaformer.data.importers.common import (
     BuildSettings,
@@ -129,8 +130,8 @@ def category_level(category: str) -> int:
 def read_level_paths(stats: Path, category: str, level: int) -> frozenset[str]:
     """Node paths listed in ``after_merging_label_ids/<Cat>-level-<L>.txt``."""
     path = Path(stats) / "after_merging_label_ids" / f"{category}-level-{level}.txt"
-    if not path.is_file():
-        raise SourceFormatError(f"{path}: level file missing (needed for {category} at level {level})")
+    if (problem := safety.not_a_file(path, "level file", missing="level file missing")) is not None:
+        raise SourceFormatError(f"{problem} (needed for {category} at level {level})")
     paths = set()
     for line_no, line in enumerate(path.read_text().splitlines(), 1):
         fields = line.split()
@@ -149,8 +150,8 @@ def read_official_splits(
 ) -> tuple[dict[str, list[str]], dict[str, str]]:
     """Official splits -> ({split: anno ids in file order}, {anno id: category}) for ``categories``."""
     split_dir = Path(stats) / "train_val_test_split"
-    if not split_dir.is_dir():
-        raise SourceFormatError(f"{split_dir}: split directory missing")
+    if (problem := safety.not_a_dir(split_dir, "split directory")) is not None:
+        raise SourceFormatError(problem)
     files = [(cat, split, split_dir / f"{cat}.{split}.json") for cat in categories for split in SPLIT_NAMES]
     return collect_splits(
         (cat, split, path, lambda p=path: _read_split_json(p)) for cat, split, path in files
@@ -158,8 +159,8 @@ def read_official_splits(
 
 
 def _read_split_json(path: Path) -> list[str]:
-    if not path.is_file():
-        raise SourceFormatError(f"{path}: split file missing")
+    if (problem := safety.not_a_file(path, "split file", missing="split file missing")) is not None:
+        raise SourceFormatError(problem)
     try:
         return [str(e["anno_id"]) for e in json.loads(path.read_text())]
     except (json.JSONDecodeError, TypeError, KeyError) as e:
@@ -182,8 +183,8 @@ def read_anno_categories(stats: Path) -> dict[str, str]:
 def find_shape_dirs(root: Path) -> dict[str, Path]:
     """{anno id: folder} of the numeric folders under PARTNET_ROOT (or PARTNET_ROOT/data_v0)."""
     root = Path(root)
-    if not root.is_dir():
-        raise SourceFormatError(f"{root}: PartNet root is not a directory")
+    if (problem := safety.not_a_dir(root, "PartNet root directory")) is not None:
+        raise SourceFormatError(problem)
     if (root / "data_v0").is_dir():
         root = root / "data_v0"
     dirs = sorted(root.iterdir(), key=lambda p: p.name)
@@ -207,8 +208,8 @@ def _meta_category(shape_dir: Path) -> str | None:
 
 def read_hierarchy(path: Path) -> dict[str, Any]:
     """The root node of ``result_after_merging.json`` (a list holding one node); checks every node."""
-    if not path.is_file():
-        raise SourceFormatError(f"{path}: hierarchy file missing")
+    if (problem := safety.not_a_file(path, "hierarchy file", missing="hierarchy file missing")) is not None:
+        raise SourceFormatError(problem)
     try:
         tree = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
@@ -257,6 +258,8 @@ def mesh_file(shape_dir: Path, obj: str) -> Path:
         path = shape_dir / sub / f"{obj}.obj"
         if path.is_file():
             return path
+        if path.exists():  # a folder, FIFO or device where the mesh should be: say so
+            raise SourceFormatError(str(safety.not_a_file(path, "mesh file")))
     raise SourceFormatError(
         f"{shape_dir / 'objs' / (obj + '.obj')}: mesh file referenced by "
         f"{HIERARCHY_FILE} does not exist (nor in textured_objs/)"

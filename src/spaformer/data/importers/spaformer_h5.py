@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from spaformer import safety
 from spaformer.data.importers.common import (
     Drop,
     ImportResult,
@@ -88,6 +89,8 @@ def read_row_index(config: SpaformerH5Config, num_rows: int) -> dict[str, int]:
     """{shape id: row}: from ``index_2_shape_ids.npy`` (no pickle) or ``shape_ids_2_index.pkl``."""
     if config.index is not None:
         path = Path(config.index)
+        if (problem := safety.not_a_file(path, "row index file")) is not None:
+            raise SourceFormatError(problem)
     else:
         here = Path(config.h5).parent
         path = here / INDEX_NPY if (here / INDEX_NPY).is_file() else here / INDEX_PKL
@@ -175,8 +178,8 @@ def import_spaformer_h5(
 
     h5_path = Path(config.h5)
     prepare_output_dir(out_dir, overwrite)  # fail before reading if the output exists
-    if not h5_path.is_file():
-        raise SourceFormatError(f"{h5_path}: HDF5 file does not exist")
+    if (problem := safety.not_a_file(h5_path, "HDF5 file")) is not None:
+        raise SourceFormatError(problem)
     splits, cat_of = read_split_lists(Path(config.splits))
     try:
         f = h5py.File(h5_path, "r")

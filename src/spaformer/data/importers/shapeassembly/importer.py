@@ -29,6 +29,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from spaformer import safety
 from spaformer.data.importers.shapeassembly.interpreter import execute_program
 from spaformer.data.importers.shapeassembly.meshes import degenerate_reason, sample_box_points
 from spaformer.data.importers.shapeassembly.parser import ShapeAssemblyError, read_program
@@ -130,8 +131,8 @@ def _id_key(anno_id: str) -> tuple[int, int | str]:
 def find_programs(programs_dir: str | os.PathLike, categories: Sequence[str]) -> list[ProgramRef]:
     """Program files of ``categories`` in ``programs_dir``, by category then anno_id (numeric order)."""
     root = Path(programs_dir)
-    if not root.is_dir():
-        raise FileNotFoundError(f"ShapeAssembly programs directory {root} does not exist")
+    if (problem := safety.not_a_dir(root, "ShapeAssembly programs directory")) is not None:
+        raise FileNotFoundError(problem)
     missing = [c for c in categories if not (root / c).is_dir()]
     if missing:
         hint = f" (did you mean {root / 'code' / 'data'}?)" if (root / "code" / "data").is_dir() else ""
@@ -162,8 +163,8 @@ def load_shapeassembly_splits(splits_dir: str | os.PathLike, categories: Sequenc
     for folder in categories:
         for split in ("train", "val"):
             path = root / folder / f"{split}.txt"
-            if not path.is_file():
-                raise FileNotFoundError(f"ShapeAssembly split list {path} does not exist")
+            if (problem := safety.not_a_file(path, "ShapeAssembly split list")) is not None:
+                raise FileNotFoundError(problem)
             for line_no, line in enumerate(path.read_text().splitlines(), 1):
                 anno = line.strip()
                 if not anno:
@@ -189,8 +190,8 @@ def load_partnet_splits(stats_dir: str | os.PathLike, categories: Sequence[str])
     for folder in categories:
         for split in ("train", "val", "test"):
             path = root / f"{CATEGORIES[folder]}.{split}.json"
-            if not path.is_file():
-                raise FileNotFoundError(f"PartNet split list {path} does not exist")
+            if (problem := safety.not_a_file(path, "PartNet split list")) is not None:
+                raise FileNotFoundError(problem)
             try:
                 entries = json.loads(path.read_text())
             except json.JSONDecodeError as e:
