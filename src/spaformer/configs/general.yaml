@@ -3,8 +3,8 @@
 # furniture (fused parts, panels, drawers, plinths), with the model's inputs computed from part
 # geometry alone (spaformer.data.inputs) and the training
 # augmentations on: a fresh subset of 256 of each part's stored points every epoch, small jitter,
-# and part merging (touching parts fused, as in flat-pack furniture). Never trained on
-# ../shared/data/furniture_meshes (the real-furniture test set).
+# and part merging (touching parts fused, as in flat-pack furniture). The real IKEA furniture is
+# the test set (docs/results/real-furniture/): never add it to this mix.
 #
 # Build the two datasets first (docs/results/real-furniture/README.md):
 #   spaformer data synth --preset full --out data/synthetic-full --workers 2

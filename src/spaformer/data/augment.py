@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spaformer.data.groups import renumber_first_appearance
 from spaformer.data.record import Assembly, BuildConfig, build_assembly
 
 
@@ -80,11 +81,7 @@ def choose_fusions(
         size[ri] += size[rj]
         joins += 1
         remaining -= 1
-    roots = np.array([root(i) for i in range(num_parts)])
-    _, first, inverse = np.unique(roots, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    return rank[inverse]
+    return renumber_first_appearance(np.array([root(i) for i in range(num_parts)]))
 
 
 def merge_parts(a: Assembly, fused: np.ndarray) -> Assembly:

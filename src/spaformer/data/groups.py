@@ -20,6 +20,14 @@ SYM_TOLERANCE = 1.0  # multiples of the sampling floor (see reflection_flags)
 CONTACT_THRESHOLD = 1e-3
 
 
+def renumber_first_appearance(ids: np.ndarray) -> np.ndarray:
+    """Relabel ids 0..M-1 in order of first appearance: [5, 2, 5, 7] -> [0, 1, 0, 2]."""
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
 def geometric_groups(
     extents: np.ndarray, labels: Sequence[str] | None = None, tolerance: float = GROUP_TOLERANCE
 ) -> np.ndarray:

@@ -11,6 +11,7 @@ from torch.utils.data import Dataset
 
 from spaformer.data.augment import NO_MERGE, MergeConfig, merge_touching_parts
 from spaformer.data.batch import AssemblyBatch
+from spaformer.data.groups import renumber_first_appearance
 from spaformer.data.inputs import ALL_POINTS, InputConfig, model_inputs, shape_seed
 from spaformer.data.orders import DEFAULT_ORDER, ORDER_PATTERNS, assembly_order
 from spaformer.data.record import Assembly
@@ -32,14 +33,6 @@ class Sample:
     index: int
     shape_id: str
     category: str
-
-
-def renumber_first_appearance(ids: np.ndarray) -> np.ndarray:
-    """Relabel ids 0..M-1 in order of first appearance: [5, 2, 5, 7] -> [0, 1, 0, 2]."""
-    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    return rank[inverse.reshape(-1)]
 
 
 def to_sequence(

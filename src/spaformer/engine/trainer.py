@@ -332,7 +332,7 @@ class Trainer:
             meta_base["loss_reference"] = guard.reference
             is_last = epoch + 1 == cfg.train.epochs
             if ctx.is_main and ((epoch + 1) % cfg.train.val_every == 0 or is_last) and any(len(v) for v in val_sets):
-                summary = self._validate(model, stores, device)
+                summary = self._validate(model, stores, device, getattr(train_ds, "weights", None))
                 row.update({f"val_{k}": v for k, v in summary.items()})
                 if best is None or summary[select] > best[select]:
                     best = {"epoch": epoch + 1, **summary}
@@ -360,17 +360,19 @@ class Trainer:
                            best["epoch"] if best else None, best, history)
 
     # -- helpers ------------------------------------------------------------------------------
-    def _validate(self, model: nn.Module, stores: list[AssemblyStore], device: torch.device) -> dict[str, float]:
+    def _validate(self, model: nn.Module, stores: list[AssemblyStore], device: torch.device,
+                  weights: list[float] | None = None) -> dict[str, float]:
         """Metrics of the whole validation split (the best checkpoint is chosen by its PA).
 
         With a training mix, every dataset's validation split is scored; the summary's PA, CA, SR
-        and SCD are their means weighted by the mix weights, and ``PA@NAME`` etc. are each
-        dataset's own (NAME: the dataset directory's name).
+        and SCD are their means weighted by ``weights`` (the training mixture's, one per store),
+        and ``PA@NAME`` etc. are each dataset's own (NAME: the dataset directory's name).
         """
         if len(stores) == 1:
             return self._validate_one(model, stores[0], device)
         d = self.cfg.data
-        weights = d.mix_weights or [len(s.split(d.train_split)) for s in stores]
+        if weights is None or len(weights) != len(stores):
+            raise ValueError(f"validating {len(stores)} datasets needs one mix weight each, got {weights}")
         out: dict[str, float] = {}
         totals: dict[str, float] = {}
         used = 0.0
