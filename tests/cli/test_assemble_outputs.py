@@ -63,3 +63,24 @@ def test_point_cloud_parts_get_no_parts_folder(tmp_path, hand):
     data = json.loads(re.search(r'type="application/json">(.*?)</script>', (out / "viewer.html").read_text(),
                                 re.S).group(1))
     assert data["hasMesh"] is False and data["hasGT"] is False
+
+
+def test_checkpoint_is_optional_and_defaults_to_the_shipped_weights(tmp_path, hand, capsys):
+    from spaformer.cli.assemble import split_checkpoint
+    from spaformer.engine.weights import DEFAULT_WEIGHTS
+
+    files = []
+    for i, pts in enumerate(hand.table_parts()[:3]):
+        files.append(str(tmp_path / f"p{i}.npy"))
+        np.save(files[-1], pts.astype(np.float32))
+    assert split_checkpoint(files) == (DEFAULT_WEIGHTS, files)
+    assert split_checkpoint(["quickstart", *files]) == ("quickstart", files)
+    assert split_checkpoint([str(tmp_path), *files]) == (str(tmp_path), files)  # a directory: a checkpoint
+    assert split_checkpoint(["missing.obj", *files]) == (DEFAULT_WEIGHTS, ["missing.obj", *files])
+    out = tmp_path / "default"
+    assert main(["assemble", *files, "--out", str(out), "--device", "cpu"]) == 0
+    assert json.loads((out / "poses.json").read_text())["checkpoint"].endswith(DEFAULT_WEIGHTS)
+    assert main(["assemble", "quickstart", "--out", str(tmp_path / "none"), "--device", "cpu"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "no part files given after the checkpoint 'quickstart'" in err
+    assert not (tmp_path / "none").exists()

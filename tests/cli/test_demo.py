@@ -10,6 +10,7 @@ import numpy as np
 from spaformer.cli import main
 from spaformer.cli.demo import demo_objects, run_object
 from spaformer.engine.assemble import load
+from spaformer.engine.weights import DEFAULT_WEIGHTS
 
 
 def test_demo_objects_are_complete():
@@ -30,7 +31,7 @@ def test_demo_runs_one_object(tmp_path, capsys):
     index = (out / "index.html").read_text()
     assert "synthetic_lamp_1/viewer.html" in index
     poses = json.loads((out / "synthetic_lamp_1" / "poses.json").read_text())
-    assert poses["checkpoint"].endswith("quickstart") and poses["part_accuracy"] is not None
+    assert poses["checkpoint"].endswith(DEFAULT_WEIGHTS) and poses["part_accuracy"] is not None
     assert len(list((out / "inputs" / "synthetic_lamp_1").glob("*.ply"))) == len(poses["parts"])
     assert main(["demo", "--out", str(out), "--objects", "synthetic_lamp_1"]) == 1  # exists
     assert "already exists" in capsys.readouterr().err

@@ -54,7 +54,7 @@ def test_shipped_metadata_has_no_history_nor_paths():
 def test_load_accepts_the_shipped_name():
     asm = spaformer.load("quickstart")
     assert asm.checkpoint == str(shipped_checkpoint("quickstart"))
-    assert asm.n_points == load_checkpoint(shipped_checkpoint()).meta["data"]["points_per_part"]
+    assert asm.n_points == load_checkpoint(shipped_checkpoint("quickstart")).meta["data"]["points_per_part"]
 
 
 def test_unknown_name_is_a_clear_error(tmp_path):
@@ -79,6 +79,13 @@ def test_shipped_meta_keeps_the_model_and_drops_the_rest():
     assert out["experiment"] == {"data": {"order": "diagonal"}, "train": {"epochs": 4}}
     with pytest.raises(CheckpointError, match="points_per_part"):
         shipped_meta({**meta, "data": {}})
+
+
+def test_shipped_meta_names_a_training_mix_without_paths():
+    meta = {"model": {"name": "m"}, "data": {"path": "/abs/synthetic-full", "hash": "sha256:a", "points_per_part": 7,
+                                             "mix": [{"path": "/abs/flatpack", "hash": "sha256:b"}]}}
+    assert shipped_meta(meta)["data"]["mix"] == [{"name": "synthetic-full", "hash": "sha256:a"},
+                                                 {"name": "flatpack", "hash": "sha256:b"}]
 
 
 def test_export_copies_weights_only(tmp_path):

@@ -1,5 +1,6 @@
-"""``spaformer assemble CHECKPOINT PARTS... --out DIR``: assemble your own parts (see
-:mod:`spaformer.engine.assemble` for the frames and docs/assemble.md for the files written)."""
+"""``spaformer assemble [CHECKPOINT] PARTS... --out DIR``: assemble your own parts (see
+:mod:`spaformer.engine.assemble` for the frames and docs/assemble.md for the files written).
+Without CHECKPOINT the default shipped weights assemble them."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 
 from spaformer import safety
 from spaformer.cli.options import add_device, seed
+from spaformer.engine.weights import DEFAULT_WEIGHTS  # light: no torch
 
 
 def register(subparsers) -> None:
@@ -17,10 +19,11 @@ def register(subparsers) -> None:
         description="Predict each part's pose with a trained model and write poses.json, the assembled "
                     "cloud (PLY) / meshes (GLB), pictures and an interactive viewer page into --out.",
     )
-    p.add_argument("checkpoint", help="checkpoint directory, run directory or its checkpoint.json, or the "
-                                      "name of shipped weights (spaformer weights lists them)")
-    p.add_argument("parts", nargs="+", help="part files: .obj .stl .ply .off .glb .gltf meshes, "
-                                            ".npy (N, 3) / .xyz / .ply point clouds")
+    p.add_argument("inputs", nargs="+", metavar="[CHECKPOINT] PARTS",
+                   help="optionally first a checkpoint directory, run directory or its checkpoint.json, or the "
+                        f"name of shipped weights (spaformer weights lists them; default: {DEFAULT_WEIGHTS}); then "
+                        "the part files: .obj .stl .ply .off .glb .gltf meshes, .npy (N, 3) / .xyz / .ply point "
+                        "clouds")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--order", metavar="MODE",
                    help="assembly order: predicted (the checkpoint's order predictor; the default when it has "
@@ -43,10 +46,26 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def split_checkpoint(inputs: list[str], default: str = DEFAULT_WEIGHTS) -> tuple[str, list[str]]:
+    """(checkpoint, part files) of the positional arguments: the first is a part file when its suffix
+    is a part format (``engine.assemble.PART_EXTENSIONS``), and then every argument is one and the
+    checkpoint is ``default``; otherwise the first names the checkpoint (a directory, a
+    checkpoint.json, a shipped name; anything else is refused by the checkpoint reader, naming it).
+    ValueError when a checkpoint comes with no part files."""
+    from spaformer.engine.assemble import PART_EXTENSIONS
+
+    if Path(inputs[0]).suffix.lower() in PART_EXTENSIONS:
+        return default, list(inputs)
+    if len(inputs) == 1:
+        raise ValueError(f"no part files given after the checkpoint {inputs[0]!r}")
+    return inputs[0], list(inputs[1:])
+
+
 def run(args: argparse.Namespace) -> int:
     from spaformer.data.store import check_output_not_over_inputs
     from spaformer.engine.assemble import load, parse_order, read_part
 
+    args.checkpoint, args.parts = split_checkpoint(args.inputs)
     out: Path = args.out
     check_output_not_over_inputs(out, [args.checkpoint, args.order_file, *args.parts])
     if out.exists() and not args.overwrite:

@@ -11,17 +11,20 @@
 #   spaformer data synth --preset flatpack --shapes 2000 --out data/synthetic-flatpack --workers 2
 # A ShapeAssembly set can join the mix (data.mix=[...]; see docs/shapeassembly.md).
 # Budget: an epoch is data.epoch_shapes / train.batch_size = 100 optimizer updates.
+# The model has the quickstart's size (0.50 M parameters): at 500 updates a d256 variant (PointNet
+# 64-128-256/256, 4 layers, 2.49 M parameters, same learning rate) reached validation PA 4.6 against
+# 14.3 for this one, which is also 1.7x faster per update (docs/results/real-furniture/README.md).
 name: general
 model:
   name: spaformer
   generator: parallel
   max_parts: 20
-  pointnet_widths: [64, 128, 256]
-  feature_dim: 256
-  d_model: 256
-  num_layers: 4
-  num_heads: 8
-  ffn_dim: 512
+  pointnet_widths: [32, 64, 128]
+  feature_dim: 128
+  d_model: 128
+  num_layers: 3
+  num_heads: 4
+  ffn_dim: 256
   dropout: 0.0
   order_encoding: true
   symmetry_encoding: true

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 WEIGHTS_DIR = "assets/weights"
-DEFAULT_WEIGHTS = "quickstart"
+DEFAULT_WEIGHTS = "general"
 # Metadata fields copied as they are; everything else is dropped (history, best, experiment paths).
 KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versions")
 # Experiment-config entries that are machine-specific paths (dropped from the copied experiment).
@@ -130,8 +130,10 @@ class ModelCard:
         if data.get("generator"):
             parts.append(str(data["generator"]) + (f" preset {synth['name']!r}" if synth.get("name") else "")
                          + (f" seed {synth['seed']}" if "seed" in synth else ""))
+        if data.get("mix"):
+            parts.append("mix of " + " + ".join(str(d.get("name")) for d in data["mix"]))
         if "num_shapes" in data:
-            parts.append(f"{data['num_shapes']} shapes")
+            parts.append(f"{data['num_shapes']} shapes" + (" in the first" if data.get("mix") else ""))
         if synth.get("categories"):
             parts.append(f"{len(synth['categories'])} categories")
         if "points_per_part" in data:
@@ -179,6 +181,9 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
     for key in ("num_shapes", "inputs"):  # inputs: how the model reads its parts (evaluate, assemble)
         if key in data:
             out["data"][key] = data[key]
+    if data.get("mix"):  # a training mix: every dataset by folder name and content hash, no paths
+        out["data"]["mix"] = [{"name": Path(str(d.get("path", "?"))).name, "hash": d.get("hash")}
+                              for d in [data, *data["mix"]] if isinstance(d, dict)]
     source = data.get("meta_source", {})
     if isinstance(source, dict) and "config" in source:
         out["data"]["generator"] = source.get("generator")
