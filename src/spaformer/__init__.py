@@ -6,15 +6,17 @@
 __version__ = "0.1.0"
 
 
-def load(checkpoint, n_points=None, device="cpu"):
+def load(checkpoint=None, n_points=None, device="cpu"):
     """Load a checkpoint to assemble parts: ``spaformer.load(ckpt).assemble(parts, order)``.
 
     ``checkpoint`` is a checkpoint or run directory, or the name of shipped weights (see
-    :func:`list_pretrained`). See :class:`spaformer.engine.assemble.Assembler`.
+    :func:`list_pretrained`); None: the default shipped weights (``general``). See
+    :class:`spaformer.engine.assemble.Assembler`.
     """
     from spaformer.engine.assemble import load as _load
+    from spaformer.engine.weights import DEFAULT_WEIGHTS
 
-    return _load(checkpoint, n_points=n_points, device=device)
+    return _load(DEFAULT_WEIGHTS if checkpoint is None else checkpoint, n_points=n_points, device=device)
 
 
 def list_pretrained():

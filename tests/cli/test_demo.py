@@ -39,7 +39,9 @@ def test_demo_runs_one_object(tmp_path, capsys):
 
 def test_moved_parts_give_the_same_prediction(tmp_path):
     obj = next(o for o in demo_objects() if o.name == "synthetic_table_1")
-    row = run_object(load("quickstart"), obj, tmp_path, seed=3)
+    asm = load(DEFAULT_WEIGHTS)  # reads 256 of the 1,000 sampled points: the subset must not depend on the pose
+    assert asm.inputs.points is not None and asm.inputs.points < asm.n_points
+    row = run_object(asm, obj, tmp_path, seed=3)
     assert row.max_translation_gap < 1e-4 and row.max_rotation_gap_deg < 0.01
     # the moved files are really moved: their points differ from the given pose by far more
     given = row.result.gt_assembled

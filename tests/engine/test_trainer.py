@@ -39,6 +39,19 @@ def test_training_writes_checkpoints_logs_and_curves(tiny_dataset, tmp_path):
     assert result.best_epoch == max(result.history, key=lambda r: r["val_PA"])["epoch"]
 
 
+def test_snapshots_keep_the_weights_of_every_nth_epoch(tiny_dataset, tmp_path):
+    result = Trainer(tiny_config(tiny_dataset, tmp_path / "run", "train.epochs=4", "train.snapshot_every=2"),
+                     log=lambda s: None).fit()
+    updates = result.history[0]["step"]  # per epoch
+    snaps = sorted(p.name for p in (result.run_dir / "checkpoints").glob("step-*"))
+    assert snaps == [f"step-{2 * updates:07d}", f"step-{4 * updates:07d}"]
+    last = result.run_dir / "checkpoints" / snaps[-1]
+    assert json.loads((last / "checkpoint.json").read_text())["step"] == 4 * updates
+    assert not (last / "training.pt").exists()  # weights only: resuming reads checkpoints/last
+    weights = load_file(last / "model.safetensors")
+    assert weights.keys() == load_file(result.last_checkpoint / "model.safetensors").keys()
+
+
 def test_existing_run_needs_resume_or_overwrite(tiny_dataset, tmp_path):
     cfg = tiny_config(tiny_dataset, tmp_path / "run", "train.epochs=1")
     Trainer(cfg, log=lambda s: None).fit()

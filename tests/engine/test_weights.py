@@ -10,6 +10,7 @@ import torch
 import spaformer
 from spaformer.engine.checkpoint import CheckpointError, load_checkpoint, model_meta, save_checkpoint
 from spaformer.engine.weights import (
+    DEFAULT_WEIGHTS,
     export_checkpoint,
     resolve_weights,
     shipped_checkpoint,
@@ -55,6 +56,10 @@ def test_load_accepts_the_shipped_name():
     asm = spaformer.load("quickstart")
     assert asm.checkpoint == str(shipped_checkpoint("quickstart"))
     assert asm.n_points == load_checkpoint(shipped_checkpoint("quickstart")).meta["data"]["points_per_part"]
+
+
+def test_load_without_a_name_takes_the_default_weights():
+    assert spaformer.load().checkpoint == str(shipped_checkpoint(DEFAULT_WEIGHTS))
 
 
 def test_unknown_name_is_a_clear_error(tmp_path):

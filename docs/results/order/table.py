@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-MODES = ("diagonal", "predicted", "search4", "refine", "input", "refine_from_input")
+MODES = ("diagonal", "predicted", "search4", "refine", "input", "refine_from_input", "orderfree")
 
 
 def main(out: Path, names: list[str]) -> None:

@@ -24,3 +24,5 @@ for name in general:$GEN quickstart:quickstart; do
     ev data/synthetic-quickstart quickstart-test --order diagonal
     ev "$OUT/full-clean" synthetic-clean --order diagonal
 done
+# Where the real objects' loss comes from: rotations or translations (error_split.py).
+.venv/bin/python docs/results/real-furniture/error_split.py "$GEN" data/furniture > "$OUT/general-error-split.md"

@@ -5,6 +5,7 @@ a checkpoint or a setting.
 
     python docs/results/real-furniture/plot_curve.py RUN_DIR OUT.png EVAL_DIR...
 
+It also prints the curve as a Markdown table (one row per validation).
 Every ``EVAL_DIR`` is an ``evaluate --out`` directory of a snapshot; its updates are read from the
 checkpoint it evaluated (``meta.predictor`` of ``metrics.json``, a checkpoint directory).
 """
@@ -41,6 +42,23 @@ def test_points(eval_dirs: list[Path]) -> list[tuple[int, float]]:
     return sorted(points)
 
 
+def curve_table(run_dir: Path, tests: list[tuple[int, float]]) -> str:
+    """The validation PA columns of ``metrics.csv`` (the mix's weighted ``val_PA`` first) and the
+    test PA of the snapshot of the same step, one Markdown row per validation."""
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("val_PA")]
+    columns = ["val_PA"] + [c for c in rows[0] if c.startswith("val_PA@")]
+    test = dict(tests)
+    names = ["mix" if c == "val_PA" else c.replace("val_PA@", "") for c in columns]
+    lines = ["| updates | " + " | ".join(f"val PA {n} %" for n in names) + " | real objects PA % |",
+             "|---:|" + "---:|" * (len(columns) + 1)]
+    for r in rows:
+        step = int(r["step"])
+        real = f"{test[step]:.2f}" if step in test else ""
+        lines.append(f"| {step:,} | " + " | ".join(f"{float(r[c]):.2f}" for c in columns) + f" | {real} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
@@ -50,9 +68,9 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
     for column, pts in validation_curves(args.run_dir).items():
         ax.plot(*zip(*pts, strict=True), marker=".", label=column.replace("val_PA@", "validation: "))
-    if args.eval_dirs:
-        ax.plot(*zip(*test_points(args.eval_dirs), strict=True), marker="o", color="black",
-                label="58 real objects (test)")
+    tests = test_points(args.eval_dirs)
+    if tests:
+        ax.plot(*zip(*tests, strict=True), marker="o", color="black", label="58 real objects (test)")
     ax.set_xlabel("optimizer updates")
     ax.set_ylabel("PA %")
     ax.grid(alpha=0.3)
@@ -60,6 +78,7 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(args.out)
     print(f"wrote {args.out}")
+    print(curve_table(args.run_dir, tests))
 
 
 if __name__ == "__main__":

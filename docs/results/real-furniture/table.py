@@ -12,10 +12,16 @@ import json
 import sys
 from pathlib import Path
 
+from spaformer.engine.checkpoint import CheckpointError
+from spaformer.engine.weights import resolve_weights
+
 
 def _updates(predictor: str) -> str:
-    meta = Path(predictor) / "checkpoint.json"
-    if not meta.is_file():  # a shipped name or a run directory: the report does not say
+    try:  # a checkpoint directory or the name of shipped weights
+        meta = resolve_weights(predictor) / "checkpoint.json"
+    except CheckpointError:
+        return "–"
+    if not meta.is_file():  # a run directory: the report does not say which checkpoint
         return "–"
     step = json.loads(meta.read_text()).get("step")
     return f"{step:,}" if isinstance(step, int) else "–"

@@ -10,7 +10,8 @@
 #   spaformer data synth --preset full --out data/synthetic-full --workers 2
 #   spaformer data synth --preset flatpack --shapes 2000 --out data/synthetic-flatpack --workers 2
 # A ShapeAssembly set can join the mix (data.mix=[...]; see docs/shapeassembly.md).
-# Budget: an epoch is data.epoch_shapes / train.batch_size = 100 optimizer updates.
+# Budget: an epoch is data.epoch_shapes / train.batch_size = 100 optimizer updates; 70 epochs
+# (7,000 updates) took 1 h 34 min on 2 CPU cores (train.threads=1) (docs/results/real-furniture/README.md).
 # The model has the quickstart's size (0.50 M parameters): at 500 updates a d256 variant (PointNet
 # 64-128-256/256, 4 layers, 2.49 M parameters, same learning rate) reached validation PA 4.6 against
 # 14.3 for this one, which is also 1.7x faster per update (docs/results/real-furniture/README.md).
@@ -52,8 +53,10 @@ loss:
   shape: 1.0
   matching_points: 32
 train:
-  epochs: 150
+  epochs: 70
   batch_size: 32
   val_every: 5
+  bf16: false  # float32 everywhere: the shipped run's numbers, comparable on any CPU
+  snapshot_every: 10  # checkpoints/step-N every 1,000 updates: the real-furniture learning curve
   seed: 0
   out_dir: runs/general

@@ -146,11 +146,17 @@ def as_part(part: Any, index: int) -> PartInput:
 
 
 def part_seed(part: PartInput, seed: int) -> list[int]:
-    """The seed of a part's surface sample: ``seed`` and a checksum of the part's own arrays, so a
-    part gets the same points wherever it stands among the inputs."""
+    """The seed of a part's surface sample and of its model-input subset: ``seed`` and a checksum
+    of the part's own geometry that does not change when the part is moved, so a part gets the
+    same points wherever it stands among the inputs and in whatever pose it is given: the
+    distances of its points (a mesh: its vertices) to their centroid, in the order given, rounded
+    to 1e-5 of the largest one."""
     arrays = part.mesh if part.mesh is not None else (part.cloud,)
-    crc = 0
-    for arr in arrays:
+    pts = np.asarray(arrays[0], dtype=np.float64)
+    dist = np.linalg.norm(pts - pts.mean(axis=0), axis=1)
+    scale = float(dist.max()) or 1.0
+    crc = zlib.crc32(np.rint(dist / scale * 1e5).astype(np.int64).tobytes())
+    for arr in arrays[1:]:  # a mesh's faces
         crc = zlib.crc32(np.ascontiguousarray(arr).tobytes(), crc)
     return [int(seed) & 0xFFFFFFFF, crc]
 

@@ -151,6 +151,8 @@ class TrainConfig:
     bf16: autocast to bfloat16, ``auto`` (on where the CPU has AMX or AVX-512 BF16, or the GPU
     supports bf16), true or false; fused_pointnet_pool: the PointNet's last layer and max-pool in
     chunks (same results, a fraction of the memory). Both: :mod:`spaformer.engine.speed`.
+    snapshot_every: also keep the weights of every N-th epoch, for good, in
+    ``checkpoints/step-<updates>/`` (a learning curve on a test set; null: none).
     """
 
     epochs: int = 800
@@ -162,6 +164,7 @@ class TrainConfig:
     threads: int | None = None
     bf16: Literal["auto"] | bool = "auto"
     fused_pointnet_pool: bool = False
+    snapshot_every: int | None = None
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -170,6 +173,8 @@ class TrainConfig:
         for key in ("epochs", "batch_size", "val_every", "checkpoint_every", "eval_batch_size"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
+        if self.snapshot_every is not None and self.snapshot_every < 1:
+            raise ConfigError(f"train.snapshot_every must be >= 1 or null, got {self.snapshot_every}")
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"train.threads must be >= 1 or null, got {self.threads}")
         if not 0 <= self.seed <= MAX_SEED:

@@ -5,6 +5,7 @@ A run directory holds everything of one experiment::
     config.yaml            the resolved experiment config
     checkpoints/last/      written every ``train.checkpoint_every`` epochs (atomic)
     checkpoints/best/      the epoch with the best validation PA (whole val split)
+    checkpoints/step-N/    with ``train.snapshot_every``: the weights after N updates, kept for good
     metrics.csv            one row per epoch (train losses, lr, validation metrics)
     tensorboard/           the same as TensorBoard scalars
     curves.png             training curves
@@ -64,6 +65,11 @@ class TrainResult:
     best_epoch: int | None
     best_metrics: dict[str, Any] | None
     history: list[dict[str, Any]]
+
+
+def snapshot_name(step: int) -> str:
+    """Directory name of the snapshot after ``step`` optimizer updates (sorts by updates)."""
+    return f"step-{step:07d}"
 
 
 def resolve_device(name: str) -> torch.device:
@@ -350,6 +356,10 @@ class Trainer:
                                           "best": best, "metrics": {k: v for k, v in row.items()
                                                                     if k.startswith("val_")}},
                                          training_state)
+                if cfg.train.snapshot_every and (epoch + 1) % cfg.train.snapshot_every == 0:
+                    ckpt.save_checkpoint(self.run_dir / "checkpoints" / snapshot_name(step), unwrap(net),
+                                         {**meta_base, "epoch": epoch, "step": step, "best": best,
+                                          "metrics": {k: v for k, v in row.items() if k.startswith("val_")}})
                 write_history_csv(self.run_dir / "metrics.csv", history)
                 plot_curves(self.run_dir / "curves.png", history)
             ctx.barrier()
