@@ -17,6 +17,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from spaformer.cli.options import DEFAULT_ORDER
 from spaformer.data.batch import AssemblyBatch
 from spaformer.data.inputs import InputConfig
 from spaformer.data.store import open_dataset
@@ -46,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     predict, info = checkpoint_predictor(args.checkpoint, "cpu")
     store = open_dataset(args.dataset)
-    predict, order, _ = evaluation_order(predict, args.order, None, pattern=info.get("order") or "diagonal",
+    predict, order, _ = evaluation_order(predict, args.order, None, pattern=info.get("order") or DEFAULT_ORDER,
                                          checkpoint=info.get("checkpoint"))
     rows = {"model": predict, "rotation right (GT translation)": hybrid(predict, "rotation"),
             "translation right (GT rotation)": hybrid(predict, "translation")}

@@ -23,11 +23,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def validation_curves(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
-    """{column: [(updates, PA %)]} of every ``val_PA@<dataset>`` column with a value."""
+def read_validations(run_dir: Path) -> list[dict[str, str]]:
+    """The rows of the run's ``metrics.csv`` that hold a validation (``val_PA`` set)."""
     with open(run_dir / "metrics.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    columns = [c for c in rows[0] if c.startswith("val_PA@")] or ["val_PA"]
+        return [r for r in csv.DictReader(f) if r.get("val_PA")]
+
+
+def pa_columns(rows: list[dict[str, str]]) -> list[str]:
+    """``val_PA`` (the mix's weighted PA) and then every ``val_PA@<dataset>`` column."""
+    return ["val_PA"] + [c for c in rows[0] if c.startswith("val_PA@")]
+
+
+def validation_curves(rows: list[dict[str, str]]) -> dict[str, list[tuple[int, float]]]:
+    """{column: [(updates, PA %)]} of every ``val_PA@<dataset>`` column (else ``val_PA``)."""
+    columns = pa_columns(rows)[1:] or ["val_PA"]
     return {c: [(int(r["step"]), float(r[c])) for r in rows if r.get(c)] for c in columns}
 
 
@@ -42,12 +51,10 @@ def test_points(eval_dirs: list[Path]) -> list[tuple[int, float]]:
     return sorted(points)
 
 
-def curve_table(run_dir: Path, tests: list[tuple[int, float]]) -> str:
-    """The validation PA columns of ``metrics.csv`` (the mix's weighted ``val_PA`` first) and the
-    test PA of the snapshot of the same step, one Markdown row per validation."""
-    with open(run_dir / "metrics.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("val_PA")]
-    columns = ["val_PA"] + [c for c in rows[0] if c.startswith("val_PA@")]
+def curve_table(rows: list[dict[str, str]], tests: list[tuple[int, float]]) -> str:
+    """The validation PA columns (the mix's weighted ``val_PA`` first) and the test PA of the
+    snapshot of the same step, one Markdown row per validation."""
+    columns = pa_columns(rows)
     test = dict(tests)
     names = ["mix" if c == "val_PA" else c.replace("val_PA@", "") for c in columns]
     lines = ["| updates | " + " | ".join(f"val PA {n} %" for n in names) + " | real objects PA % |",
@@ -65,8 +72,9 @@ def main() -> None:
     ap.add_argument("out", type=Path)
     ap.add_argument("eval_dirs", type=Path, nargs="*")
     args = ap.parse_args()
+    rows = read_validations(args.run_dir)
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
-    for column, pts in validation_curves(args.run_dir).items():
+    for column, pts in validation_curves(rows).items():
         ax.plot(*zip(*pts, strict=True), marker=".", label=column.replace("val_PA@", "validation: "))
     tests = test_points(args.eval_dirs)
     if tests:
@@ -78,7 +86,7 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(args.out)
     print(f"wrote {args.out}")
-    print(curve_table(args.run_dir, tests))
+    print(curve_table(rows, tests))
 
 
 if __name__ == "__main__":

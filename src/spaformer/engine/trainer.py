@@ -348,18 +348,14 @@ class Trainer:
             if ctx.is_main:
                 history.append(row)
                 self._log_epoch(row, writer)
+                epoch_meta = {**meta_base, "epoch": epoch, "step": step, "best": best,
+                              "metrics": {k: v for k, v in row.items() if k.startswith("val_")}}
                 if (epoch + 1) % cfg.train.checkpoint_every == 0 or is_last:
                     training_state = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
                                       "rng": _rng_state()}
-                    ckpt.save_checkpoint(last_dir, unwrap(net),
-                                         {**meta_base, "epoch": epoch, "step": step, "history": history,
-                                          "best": best, "metrics": {k: v for k, v in row.items()
-                                                                    if k.startswith("val_")}},
-                                         training_state)
+                    ckpt.save_checkpoint(last_dir, unwrap(net), {**epoch_meta, "history": history}, training_state)
                 if cfg.train.snapshot_every and (epoch + 1) % cfg.train.snapshot_every == 0:
-                    ckpt.save_checkpoint(self.run_dir / "checkpoints" / snapshot_name(step), unwrap(net),
-                                         {**meta_base, "epoch": epoch, "step": step, "best": best,
-                                          "metrics": {k: v for k, v in row.items() if k.startswith("val_")}})
+                    ckpt.save_checkpoint(self.run_dir / "checkpoints" / snapshot_name(step), unwrap(net), epoch_meta)
                 write_history_csv(self.run_dir / "metrics.csv", history)
                 plot_curves(self.run_dir / "curves.png", history)
             ctx.barrier()
