@@ -6,19 +6,22 @@ weights on the same batches:
 
 - ``packed``: float32, eager, the PointNet on the real parts only (the model as shipped);
 - ``default``: exactly what ``spaformer train`` does with its default ``train`` and ``optim``
-  settings, resolved by the trainer's own code (:func:`spaformer.engine.speed.configure_step` of
-  ``TrainConfig()``: bf16 autocast where the hardware has native bf16, the PointNet pool setting)
-  and the default gradient clipping (``OptimConfig().grad_clip``); on a CPU without native bf16 it
-  is ``packed`` plus the clipping;
+  settings in a run of ``--run-updates`` updates, resolved by the trainer's own code
+  (:func:`spaformer.engine.speed.configure_step` of ``TrainConfig()``: bf16 autocast where the
+  hardware has native bf16, ``torch.compile`` of the PointNet for runs long enough to repay it,
+  the PointNet pool setting, the loss's KD-tree searches on torch's threads) and the default
+  gradient clipping (``OptimConfig().grad_clip``); on a CPU without native bf16, in a short run
+  at 1 thread, it is ``packed`` plus the clipping; the other variants search on 1 thread;
 - ``fused``: ``packed`` with the fused PointNet pool (``train.fused_pointnet_pool=true``: the last
   per-point layer and the max-pool in chunks, recomputed in the backward pass; same numbers, less
   memory);
 - ``padded``: the PointNet on ``max_parts`` parts per shape, padding included (as the published
   code does), the padded features dropped afterwards; otherwise identical;
 - ``bf16``: ``packed`` under CPU (or CUDA) autocast to bfloat16 (the loss stays float32);
-- ``compile``: ``packed`` with the PointNet compiled by ``torch.compile(dynamic=True)`` (it is
-  ~95 % of the compute; the rest of the model has data-dependent shapes); its first steps compile;
-- ``compile+bf16``: both.
+- ``compile``: ``packed`` with the PointNet compiled by ``torch.compile(dynamic=True)`` as
+  ``train.compile=true`` does (it is most of the compute; the rest of the model has data-dependent
+  shapes); its first steps compile;
+- ``compile+bf16``: both; ``compile+bf16+fused``: all three.
 
 Accuracy check, relative to ``packed``: the gradient norm of the first step (same weights, same
 batch; the first loss itself is the same for all, since the pose head starts at the identity) and
@@ -58,9 +61,9 @@ MATCH_POINTS = 100  # the paper config's matching subset
 
 @dataclass(frozen=True)
 class Variant:
-    """How a step runs. trainer_default: bf16 and the PointNet pool as ``spaformer train`` resolves
-    them from ``TrainConfig()`` on the device (``bf16`` and ``fused_pool`` are then unused), and
-    ``OptimConfig()``'s gradient clipping."""
+    """How a step runs. trainer_default: bf16, compilation and the PointNet pool as ``spaformer
+    train`` resolves them from ``TrainConfig()`` on the device (the other fields are then unused),
+    and ``OptimConfig()``'s gradient clipping."""
 
     padded: bool = False
     bf16: bool = False
@@ -77,6 +80,7 @@ VARIANTS: dict[str, Variant] = {
     "bf16": Variant(bf16=True),
     "compile": Variant(compile=True),
     "compile+bf16": Variant(bf16=True, compile=True),
+    "compile+bf16+fused": Variant(bf16=True, compile=True, fused_pool=True),
 }
 
 
@@ -111,30 +115,34 @@ def grad_norm(model: nn.Module) -> float:
 
 def train_steps(size: str, batch_size: int, n_points: int, counts_pool: np.ndarray, variant: Variant,
                 repeats: int, seed: int = 0, device: str | torch.device = "cpu",
-                warmup: int = 1, counts: list[int] | None = None, progress: bool = False) -> dict[str, Any]:
+                warmup: int = 1, counts: list[int] | None = None, progress: bool = False,
+                run_updates: int = 10_000) -> dict[str, Any]:
     """Time ``repeats`` training steps of a fresh model of ``size`` after ``warmup`` untimed ones.
 
     Batches (CPU-generated from ``seed``, then moved to ``device``) and initial weights depend on
     ``seed`` only, so every variant and device sees the same inputs. Returns medians (wall, CPU),
     the first (warm-up) step's time, every step's loss and the first step's gradient norm.
     counts: every batch's part counts (then ``counts_pool`` and ``batch_size`` are unused).
-    progress: print each step's time as it ends.
+    progress: print each step's time as it ends; run_updates: the length of the training run that
+    the ``default`` variant's settings are resolved for.
     """
     dev = torch.device(device)
     model = make_model(size, seed).to(dev)
     params = sum(p.numel() for p in model.parameters())
     wrapper = None
-    bf16, clip = variant.bf16, None
-    if variant.trainer_default:
-        settings = configure_step(model, TrainConfig(), dev)  # what Trainer does, from the same code
-        bf16, clip = settings.bf16, OptimConfig().grad_clip
-    elif variant.fused_pool:
-        configure_step(model, TrainConfig(bf16=False, fused_pointnet_pool=True), dev)
+    bf16, clip, compiled, searches = variant.bf16, None, variant.compile, 1
+    if variant.trainer_default:  # what Trainer does, from the same code
+        settings = configure_step(model, TrainConfig(), dev, shapes=run_updates * batch_size)
+        bf16, clip, compiled = settings.bf16, OptimConfig().grad_clip, settings.compile
+        searches = settings.search_threads
+    else:
+        configure_step(model, TrainConfig(bf16=False, fused_pointnet_pool=variant.fused_pool,
+                                          compile=variant.compile), dev)
     if variant.padded:
         wrapper = PaddedPointNet(model.tokenizer.encoder, model.cfg.max_parts)
         model.tokenizer.encoder = wrapper
-    if variant.compile:
-        model.tokenizer.encoder = torch.compile(model.tokenizer.encoder, dynamic=True)
+    if compiled:
+        warmup = max(warmup, 2)  # the compilation, and dynamic shapes' recompilation at the second size
     opt = torch.optim.Adam(model.parameters(), lr=1.5e-4)
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -148,7 +156,7 @@ def train_steps(size: str, batch_size: int, n_points: int, counts_pool: np.ndarr
         c0, t0 = time.process_time(), time.perf_counter()
         with autocast(dev, bf16):
             pred = model(batch)
-        loss = assembly_loss(pred.float(), batch, match_points=MATCH_POINTS)["total"]
+        loss = assembly_loss(pred.float(), batch, match_points=MATCH_POINTS, workers=searches)["total"]
         opt.zero_grad()
         loss.backward()
         if first_grad is None:
@@ -168,6 +176,7 @@ def train_steps(size: str, batch_size: int, n_points: int, counts_pool: np.ndarr
             cpus.append(cpu)
     return {"params": params, "median_s": float(np.median(walls)), "cpu_median_s": float(np.median(cpus)),
             "first_step_s": first_step, "losses": losses, "first_grad_norm": first_grad, "bf16": bf16,
+            "compile": compiled, "search_threads": searches,
             "fused_pool": any(getattr(m, "fused_pool", False) for m in model.modules())}
 
 
@@ -188,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--points", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=None,
-                        help="untimed steps before the timed ones (default: 1; 2 for compile variants)")
+                        help="untimed steps before the timed ones (default: 1; at least 2 where the PointNet "
+                        "is compiled)")
     parser.add_argument("--variants", nargs="+", default=["packed", "default", "padded", "bf16", "compile", "fused"],
                         choices=list(VARIANTS))
     parser.add_argument("--no-reference", action="store_true",
@@ -197,11 +207,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--data", default=None, help="dataset whose part counts are used "
                         "(default: the synthetic quickstart distribution)")
-    parser.add_argument("--quick", action="store_true", help="smoke run: quickstart model, batch 2, 32 points")
+    parser.add_argument("--quick", action="store_true", help="smoke run: quickstart model, batch 2, 32 points, "
+                        "the default resolved for a 1-update run")
+    parser.add_argument("--run-updates", type=int, default=10_000,
+                        help="the training run length the default variant is resolved for, in updates at "
+                        "the timed batch size (train.compile: auto compiles from 16,000 shapes; default: 10,000)")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    if args.quick:
-        args.sizes, args.batch, args.points, args.repeats = ["quickstart"], [2], 32, 1
+    if args.quick:  # the default variant resolved for a short run: nothing compiles in a smoke run
+        args.sizes, args.batch, args.points, args.repeats, args.run_updates = ["quickstart"], [2], 32, 1, 1
     set_threads(args.threads)
     if "packed" not in args.variants and not args.no_reference:
         args.variants = ["packed", *args.variants]  # the reference of the speed-ups and loss checks
@@ -215,13 +229,13 @@ def main(argv: list[str] | None = None) -> int:
             for name in args.variants:
                 v = VARIANTS[name]
                 runs[name] = train_steps(size, b, args.points, pool, v, args.repeats,
-                                         warmup=args.warmup if args.warmup is not None else 2 if v.compile else 1,
-                                         progress=args.progress)
+                                         warmup=args.warmup if args.warmup is not None else 1,
+                                         progress=args.progress, run_updates=args.run_updates)
             ref = runs.get("packed")
             last = min(len(r["losses"]) for r in runs.values()) - 1  # the same step (batch) for all
             for name, r in runs.items():
                 row = {"size": size, "batch": b, "variant": name, "params": r["params"],
-                       "bf16": r["bf16"], "fused_pool": r["fused_pool"],
+                       "bf16": r["bf16"], "compile": r["compile"], "fused_pool": r["fused_pool"],
                        "step_s": r["median_s"], "cpu_s": r["cpu_median_s"],
                        "first_step_s": r["first_step_s"], "samples_per_s": b / r["median_s"],
                        "loss_first": r["losses"][0], "speedup_vs_packed": None, "loss_first_rel_diff": None,
@@ -246,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     record["points_per_part"] = args.points
     record["repeats"] = args.repeats
     record["warmup"] = args.warmup
+    record["run_updates"] = args.run_updates
     record["part_counts"] = args.data or "synthetic quickstart distribution"
     record["mean_parts_per_shape"] = float(pool.mean())
     record["results"] = rows

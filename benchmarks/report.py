@@ -81,13 +81,20 @@ def build(rec: dict[str, Any]) -> str:
 
 
 def ceiling(rec: dict[str, Any]) -> str:
-    mm = md_table(["matmul (float32)", "threads", "ms", "GFLOP/s"],
-                  [[r["shape"], r["threads"], 1000 * r["median_s"], r["gflops"]] for r in rec["matmul"]])
-    models = md_table(["model", "points per part", "fwd GFLOP / sample", "fwd+bwd GFLOP / sample",
-                       f"step at batch {rec['models'][0]['batch']} (s)", "achieved GFLOP/s", "of ceiling"],
-                      [[m["size"], m["points_per_part"], m["flops_forward_per_sample"] / 1e9,
-                        m["flops_forward_backward_per_sample"] / 1e9, m["step_s"], m["achieved_gflops"],
-                        f"{100 * m['fraction_of_ceiling']:.1f} %"] for m in rec["models"]])
+    mm = md_table(["matmul", "dtype", "threads", "ms", "GFLOP/s"],
+                  [[r["shape"], r.get("dtype", "float32"), r["threads"], 1000 * r["median_s"], r["gflops"]]
+                   for r in rec["matmul"]])
+
+    def share(m: dict[str, Any], key: str) -> str:
+        return "-" if m.get(key) is None else f"{100 * m[key]:.1f} %"
+
+    models = md_table(["model", "step", "points per part", "fwd GFLOP / sample", "fwd+bwd GFLOP / sample",
+                       f"step at batch {rec['models'][0]['batch']} (s)", "achieved GFLOP/s", "of fp32 ceiling",
+                       "of bf16 ceiling"],
+                      [[m["size"], m.get("variant", "packed"), m["points_per_part"],
+                        m["flops_forward_per_sample"] / 1e9, m["flops_forward_backward_per_sample"] / 1e9,
+                        m["step_s"], m["achieved_gflops"],
+                        share(m, "fraction_of_ceiling"), share(m, "fraction_of_bf16_ceiling")] for m in rec["models"]])
     return f"{mm}\n\n{models}"
 
 

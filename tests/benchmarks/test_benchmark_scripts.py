@@ -60,6 +60,7 @@ def test_train_step_quick(tmp_path, tiny_dataset_dir):
 
     assert rows["default"]["bf16"] == resolve_bf16(TrainConfig().bf16, torch.device("cpu"))[0]
     assert rows["default"]["fused_pool"] == TrainConfig().fused_pointnet_pool
+    assert rows["default"]["compile"] is False and rec["run_updates"] == 1  # a smoke run: resolved for 1 update
     assert rec["machine"]["load_average_before"] and rec["process_cpu_s"] > 0 and rec["peak_rss_mb"] > 10
 
 
@@ -183,3 +184,31 @@ def test_run_all_selects_scripts_by_name():
         "bench_chamfer.py", "bench_train_step.py"]
     with pytest.raises(SystemExit, match="unknown benchmark.*nope"):
         run_all.scripts("nope")
+
+
+def _fake_run(run: Path, seconds: list[float], val: dict[int, float], test_pa: float | None) -> None:
+    run.mkdir(parents=True)
+    lines = ["epoch,step,lr,epoch_seconds,train_total,val_PA"]
+    lines += [f"{e},{10 * e},0.001,{s},{1.0 / e},{val.get(e, '')}" for e, s in enumerate(seconds, 1)]
+    (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+    if test_pa is not None:
+        (run / "eval" / "test").mkdir(parents=True)
+        (run / "eval" / "test" / "metrics.json").write_text(json.dumps({"summary": {"overall": {"PA": test_pa}}}))
+
+
+def test_compare_runs_sums_epochs_and_reads_the_validations(tmp_path, capsys):
+    import compare_runs
+
+    _fake_run(tmp_path / "a", [3.0, 1.0, 2.0], {2: 10.0, 3: 8.0}, 9.5)
+    _fake_run(tmp_path / "b", [1.0, 1.0], {2: 12.5}, None)
+    assert compare_runs.summary(compare_runs.read_run(tmp_path / "a")) == {
+        "epochs": 3, "updates": 30, "train_s": 6.0, "median_epoch_s": 2.0, "last_val_PA": 8.0,
+        "best_val_PA": 10.0, "test_PA": 9.5}
+    png = tmp_path / "curves.png"
+    assert compare_runs.main([f"old={tmp_path / 'a'}", f"new={tmp_path / 'b'}", "--out", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "| old | 3 | 30 | 6.0 | 2.00 | 8.00 | 10.00 | 9.50 |" in out
+    assert "| new | 2 | 20 | 2.0 | 1.00 | 12.50 | 12.50 | - |" in out
+    assert png.stat().st_size > 1000
+    with pytest.raises(FileNotFoundError, match="no metrics.csv"):
+        compare_runs.read_run(tmp_path / "missing")

@@ -52,6 +52,20 @@ def test_snapshots_keep_the_weights_of_every_nth_epoch(tiny_dataset, tmp_path):
     assert weights.keys() == load_file(result.last_checkpoint / "model.safetensors").keys()
 
 
+def test_the_log_says_how_the_step_runs_with_the_shapes_left(tiny_dataset, tmp_path):
+    logs: list[str] = []
+    cfg = tiny_config(tiny_dataset, tmp_path / "run", "train.epochs=2")
+    Trainer(cfg, log=logs.append).fit()
+    per_epoch = len((tiny_dataset / "splits" / "train.txt").read_text().split())
+    line = next(s for s in logs if s.startswith("training step: "))
+    assert f"torch.compile of the PointNet off (auto: {2 * per_epoch} training shapes, compiling pays" in line
+    assert "the loss's KD-tree searches on 1 thread" in line
+    logs.clear()
+    Trainer(tiny_config(tiny_dataset, tmp_path / "run", "train.epochs=3"), resume=True, log=logs.append).fit()
+    line = next(s for s in logs if s.startswith("training step: "))
+    assert f"(auto: {per_epoch} training shapes," in line  # one epoch left
+
+
 def test_existing_run_needs_resume_or_overwrite(tiny_dataset, tmp_path):
     cfg = tiny_config(tiny_dataset, tmp_path / "run", "train.epochs=1")
     Trainer(cfg, log=lambda s: None).fit()

@@ -149,6 +149,19 @@ def test_kdtree_grouping_does_not_change_values(monkeypatch, tree_points):
     assert torch.allclose(out, expected, rtol=1e-10)
 
 
+@pytest.mark.parametrize("workers", [2, 3, -1])
+def test_searches_on_several_threads_give_the_same_neighbours(monkeypatch, workers):
+    # 60 points per tree: the six pairs make several trees, split among the threads.
+    monkeypatch.setattr(chamfer_mod, "_TREE_POINTS", 60)
+    xs = [random_cloud(n, 90 + i, shift=(3.0 * i, 0.0, 0.0)) for i, n in enumerate((5, 40, 17, 1, 30, 8))]
+    ys = [random_cloud(m, 95 + i, shift=(3.0 * i, 0.1, 0.0)) for i, m in enumerate((30, 2, 45, 9, 12, 70))]
+    x, y = torch.cat(xs), torch.cat(ys)
+    xo, yo = offsets(*map(len, xs)), offsets(*map(len, ys))
+    serial = nearest_neighbors(x, xo, y, yo, workers=1)
+    assert torch.equal(nearest_neighbors(x, xo, y, yo, workers=workers), serial)
+    assert torch.equal(chamfer_packed(x, xo, y, yo, workers=workers), chamfer_packed(x, xo, y, yo))
+
+
 def test_batched_equals_dense_batched():
     x = torch.stack([random_cloud(100, s) for s in range(6)])
     y = torch.stack([random_cloud(80, 100 + s, shift=0.2 * s) for s in range(6)])

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spaformer.geometry.chamfer import chamfer_batched, chamfer_packed
-from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree, thread_count
+from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree, search_in_threads, thread_count
 from spaformer.geometry.rigid_chamfer import assembled_chamfer, canonical_trees, rigid_copy_chamfer
 from spaformer.geometry.rotation import apply_pose, random_quaternions
 
@@ -91,6 +91,30 @@ def test_no_pairs_gives_empty_results():
 def test_mismatched_pairs_and_clouds_is_an_error():
     with pytest.raises(ValueError, match="give cloud="):
         rigid_copy_chamfer(torch.zeros(3, 4, 3), torch.zeros(2, 7), torch.zeros(2, 7))
+
+
+def test_copies_on_several_threads_equal_one_thread():
+    gen = torch.Generator().manual_seed(3)
+    pts = torch.rand(6, 40, 3, generator=gen, dtype=torch.float64)
+    gt = torch.cat([torch.randn(9, 3, generator=gen), random_quaternions(9, gen)], 1).double()
+    pred = _noisy(gt, 0.05, gen)
+    cloud = torch.tensor([0, 1, 1, 2, 3, 3, 3, 4, 5])  # some clouds serve several pairs
+    one = rigid_copy_chamfer(pts, pred, gt, cloud, workers=1)
+    two = rigid_copy_chamfer(pts, pred, gt, cloud, workers=2)
+    assert torch.equal(one.chamfer, two.chamfer) and torch.equal(one.x_to_y, two.x_to_y)
+
+
+def test_search_in_threads_runs_every_search_once_and_raises_their_errors():
+    done: list[int] = []
+    search_in_threads([lambda i=i: done.append(i) for i in range(7)], workers=3)
+    assert sorted(done) == list(range(7))
+    search_in_threads([], workers=2)  # nothing to do is fine
+
+    def fails() -> None:
+        raise ValueError("a cloud of src has an empty reference cloud")
+
+    with pytest.raises(ValueError, match="empty reference cloud"):
+        search_in_threads([lambda: None, fails, lambda: None], workers=2)
 
 
 def test_query_tree_marks_points_beyond_the_bound():

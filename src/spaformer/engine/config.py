@@ -150,7 +150,10 @@ class TrainConfig:
 
     bf16: autocast to bfloat16, ``auto`` (on where the CPU has AMX or AVX-512 BF16, or the GPU
     supports bf16), true or false; fused_pointnet_pool: the PointNet's last layer and max-pool in
-    chunks (same results, a fraction of the memory). Both: :mod:`spaformer.engine.speed`.
+    chunks (same results, a fraction of the memory); compile: ``torch.compile`` the PointNet,
+    ``auto`` (on for runs of 16,000 training shapes or more on a CPU with a C++ compiler), true
+    or false.
+    All three: :mod:`spaformer.engine.speed`.
     snapshot_every: also keep the weights of every N-th epoch, for good, in
     ``checkpoints/step-<updates>/`` (a learning curve on a test set; null: none).
     """
@@ -164,6 +167,7 @@ class TrainConfig:
     threads: int | None = None
     bf16: Literal["auto"] | bool = "auto"
     fused_pointnet_pool: bool = False
+    compile: Literal["auto"] | bool = "auto"
     snapshot_every: int | None = None
     progress: bool = True
     out_dir: str = "runs/experiment"
@@ -183,6 +187,8 @@ class TrainConfig:
             check_parallelism(self.threads, "train.threads")
         if not (isinstance(self.bf16, bool) or self.bf16 == "auto"):
             raise ConfigError(f"train.bf16 must be auto, true or false, got {self.bf16!r}")
+        if not (isinstance(self.compile, bool) or self.compile == "auto"):
+            raise ConfigError(f"train.compile must be auto, true or false, got {self.compile!r}")
         if self.device not in ("auto", "cpu") and not self.device.startswith("cuda"):
             raise ConfigError(f"train.device must be auto, cpu or cuda[:N], got {self.device!r}")
 

@@ -38,9 +38,9 @@ from spaformer.models.registry import make_model_config
 RESUME_MAY_CHANGE = frozenset({
     "train.epochs", "train.progress", "train.threads", "train.device", "train.out_dir", "train.eval_batch_size",
     "data.num_workers",
-    # How a step is computed, not what it computes: the fused pool gives the same numbers, and bf16
+    # How a step is computed, not what it computes: the fused pool and torch.compile give the same numbers, and bf16
     # (auto on CPUs with bf16 units) is a precision choice like the device.
-    "train.bf16", "train.fused_pointnet_pool",
+    "train.bf16", "train.fused_pointnet_pool", "train.compile",
 })
 
 

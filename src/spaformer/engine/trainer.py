@@ -47,7 +47,7 @@ from spaformer.engine.distributed import (
 )
 from spaformer.engine.divergence import DivergenceError, DivergenceGuard, TrainingError  # noqa: F401 (re-exported)
 from spaformer.engine.rundir import prepare_run_dir
-from spaformer.engine.speed import configure_step
+from spaformer.engine.speed import adam_options, configure_step
 from spaformer.models.registry import build_model
 from spaformer.safety import DirLock
 from spaformer.scoring.losses import LossWeights, assembly_loss
@@ -250,10 +250,8 @@ class Trainer:
         torch.manual_seed(cfg.train.seed)
         model_cfg = cfg.model_config()
         model = build_model(cfg.model_name(), model_cfg).to(device)
-        speed = configure_step(model, cfg.train, device)  # bf16 autocast, fused PointNet pool
-        if ctx.is_main:
-            self.log(f"training step: {speed.describe()}")
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay,
+                                     **adam_options(device))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
         weights = LossWeights(cfg.loss.translation, cfg.loss.rotation, cfg.loss.shape)
         matched = bool(getattr(model, "matching_in_loss", True))
@@ -280,12 +278,18 @@ class Trainer:
             guard = DivergenceGuard.from_checkpoint(last_dir, loaded.meta)
             if ctx.is_main:
                 self.log(f"resuming {self.run_dir} after epoch {start_epoch} (step {step})")
+        per_rank_batch = max(1, cfg.train.batch_size // ctx.world_size)
+        epochs_left = max(0, cfg.train.epochs - start_epoch)
+        shapes_left = epochs_left * len(self._epoch_order(train_ds, start_epoch, ctx)) if epochs_left else 0
+        # bf16 autocast, torch.compile and the fused pool of the PointNet (spaformer.engine.speed)
+        speed = configure_step(model, cfg.train, device, shapes=shapes_left, log=self.log)
+        if ctx.is_main:
+            self.log(f"training step: {speed.describe()}")
         net: nn.Module = model
         if ctx.enabled:
             net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
                                                       else None)
         writer = self._tensorboard(step) if ctx.is_main else None
-        per_rank_batch = max(1, cfg.train.batch_size // ctx.world_size)
         meta_base = {
             "model": ckpt.model_meta(cfg.model_name(), model_cfg),
             "experiment": cfg.to_dict(),
@@ -311,7 +315,7 @@ class Trainer:
                 guard.check_prediction(pred, epoch + 1, step + 1)  # NaN/inf poses: the weights diverged
                 losses = (model_loss(pred, batch) if model_loss is not None else
                           assembly_loss(pred.float(), batch, weights, matched=matched,
-                                        match_points=cfg.loss.matching_points))
+                                        match_points=cfg.loss.matching_points, workers=speed.search_threads))
                 total = losses["total"]
                 guard.check_step(total, epoch + 1, step + 1)  # NaN/inf: stop (spaformer.engine.divergence)
                 optimizer.zero_grad(set_to_none=True)

@@ -17,12 +17,13 @@ from another pair; on the GPU, small pairs share one padded distance block.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree
+from spaformer.geometry.kdtree import build_tree, query_tree, search_in_threads
 
 # Elements of one distance block on the blocked (GPU) path: bounded memory (256 MB in float32).
 _BLOCK_ELEMENTS = 1 << 26
@@ -122,19 +123,24 @@ def _kdtree_nn(
     r_shift[:, 0] += r_ids[r_order] * spacing
     nn_sorted = np.empty(len(s), dtype=np.int64)
     back_sorted = np.empty(len(r), dtype=np.int64) if both_ways else None
-    with kdtree_threads(workers):
-        for k0, k1 in _tree_chunks(s_bounds, r_bounds, _TREE_POINTS):
-            s0, s1, r0, r1 = s_bounds[k0], s_bounds[k1], r_bounds[k0], r_bounds[k1]
-            if s1 > s0 and r1 == r0:
-                raise ValueError("nearest_neighbors: a cloud of src has an empty reference cloud")
-            if s1 > s0:
-                idx = query_tree(build_tree(r_shift[r0:r1]), s_shift[s0:s1], max_distance)[1]
-                nn_sorted[s0:s1] = np.where(idx < 0, -1, idx + r0)
-            if back_sorted is not None and r1 > r0:
-                if s1 == s0:
-                    raise ValueError("nearest_neighbors: a cloud of ref has an empty source cloud")
-                idx = query_tree(build_tree(s_shift[s0:s1]), r_shift[r0:r1], max_distance)[1]
-                back_sorted[r0:r1] = np.where(idx < 0, -1, idx + s0)
+    chunks = _tree_chunks(s_bounds, r_bounds, _TREE_POINTS)
+    for k0, k1 in chunks:
+        s0, s1, r0, r1 = s_bounds[k0], s_bounds[k1], r_bounds[k0], r_bounds[k1]
+        if s1 > s0 and r1 == r0:
+            raise ValueError("nearest_neighbors: a cloud of src has an empty reference cloud")
+        if back_sorted is not None and r1 > r0 and s1 == s0:
+            raise ValueError("nearest_neighbors: a cloud of ref has an empty source cloud")
+
+    def search(s0: int, s1: int, r0: int, r1: int) -> None:
+        if s1 > s0:
+            idx = query_tree(build_tree(r_shift[r0:r1]), s_shift[s0:s1], max_distance)[1]
+            nn_sorted[s0:s1] = np.where(idx < 0, -1, idx + r0)
+        if back_sorted is not None and r1 > r0:
+            idx = query_tree(build_tree(s_shift[s0:s1]), r_shift[r0:r1], max_distance)[1]
+            back_sorted[r0:r1] = np.where(idx < 0, -1, idx + s0)
+
+    search_in_threads([partial(search, s_bounds[k0], s_bounds[k1], r_bounds[k0], r_bounds[k1])
+                       for k0, k1 in chunks], workers)
     nn = np.empty(len(s), dtype=np.int64)
     nn[s_order] = np.where(nn_sorted >= 0, r_order[nn_sorted], -1)
     back = None

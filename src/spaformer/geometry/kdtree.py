@@ -7,14 +7,17 @@ small clouds of part assembly (a few thousand points per call) the parallel loop
 it gains, and on a busy machine OpenMP's spinning threads slow it down several times (1000 trees:
 0.79 s with one thread, 1.67 s with two, while two other processes ran). So every search runs
 inside :func:`kdtree_threads`, which sets the OpenMP thread count of the calling thread (``workers``
-threads; ``-1``: all cores) and restores it afterwards; callers parallelise over batches instead.
+threads; ``-1``: all cores) and restores it afterwards; callers parallelise over batches instead,
+or over the trees of one search with :func:`search_in_threads` (Python threads, one OpenMP thread
+each: no spinning barrier, since the queries release the GIL).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
 import numpy as np
@@ -39,6 +42,32 @@ def kdtree_threads(workers: int = 1) -> Iterator[None]:
     """
     with threadpool_limits(limits=thread_count(workers), user_api="openmp"):
         yield
+
+
+def search_in_threads(searches: Sequence[Callable[[], None]], workers: int = 1) -> None:
+    """Run independent KD-tree searches (callables that write their own results) on ``workers``
+    threads (-1: all cores).
+
+    With several searches they are split into ``workers`` consecutive groups, each run by one
+    Python thread with one OpenMP thread; with one search (or one worker), it runs here with
+    ``workers`` OpenMP threads. Errors are raised here, as from a plain loop.
+    """
+    threads = min(thread_count(workers), len(searches))
+    if threads <= 1:
+        with kdtree_threads(workers):
+            for search in searches:
+                search()
+        return
+
+    def run(group: Sequence[Callable[[], None]]) -> None:
+        with kdtree_threads(1):
+            for search in group:
+                search()
+
+    bounds = [round(i * len(searches) / threads) for i in range(threads + 1)]
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="kdtree") as pool:
+        for future in [pool.submit(run, searches[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]:
+            future.result()
 
 
 def build_tree(points: np.ndarray) -> KDTree:

@@ -29,13 +29,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import torch
 from pykdtree.kdtree import KDTree
 from torch import Tensor
 
-from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree
+from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree, search_in_threads
 from spaformer.geometry.rotation import quat_to_matrix
 
 # Slack on a search bound (relative, and absolute per unit of coordinate size), so that rounding
@@ -152,13 +153,15 @@ def rigid_copy_chamfer(
     scale = _coordinate_scale(canon, tx, ty)
     d_xy = np.empty((k, n))
     d_yx = np.empty((k, n))
-    with kdtree_threads(workers):
-        for c, pairs in _group_by(cloud_np):
-            m = len(pairs) * n
-            query = np.concatenate([q_xy[pairs].reshape(-1, 3), q_yx[pairs].reshape(-1, 3)])
-            d = _nearest_sq(trees[c], query, float(bounds[pairs].max()), scale)
-            d_xy[pairs] = d[:m].reshape(-1, n)
-            d_yx[pairs] = d[m:].reshape(-1, n)
+
+    def search(c: int, pairs: np.ndarray) -> None:
+        m = len(pairs) * n
+        query = np.concatenate([q_xy[pairs].reshape(-1, 3), q_yx[pairs].reshape(-1, 3)])
+        d = _nearest_sq(trees[c], query, float(bounds[pairs].max()), scale)
+        d_xy[pairs] = d[:m].reshape(-1, n)
+        d_yx[pairs] = d[m:].reshape(-1, n)
+
+    search_in_threads([partial(search, c, pairs) for c, pairs in _group_by(cloud_np)], workers)
     cd = d_xy.mean(-1) + d_yx.mean(-1)
     return CopyDistances(torch.from_numpy(cd), torch.from_numpy(d_xy), torch.from_numpy(d_yx))
 

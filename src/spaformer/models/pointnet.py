@@ -83,6 +83,7 @@ def _chunked(fn, x: Tensor, per_chunk: int, *args) -> list[Tensor]:
     return out
 
 
+@torch.compiler.disable(recursive=True)
 def linear_bn_relu_max(x: Tensor, linear: nn.Linear, bn: nn.BatchNorm1d, chunk_points: int | None = None) -> Tensor:
     """``relu(bn(linear(x))).max(dim=1).values`` without the (T * N, C) activations.
 
