@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -16,7 +19,7 @@ from spaformer.engine.speed import (
     resolve_compile,
 )
 from spaformer.models import build_model
-from spaformer.models.pointnet import PointNetEncoder
+from spaformer.models.pointnet import PointNetEncoder, linear_bn_relu_max
 
 CPU = torch.device("cpu")
 ICE_LAKE = "processor\t: 0\nflags\t\t: fpu sse avx2 avx512f avx512bw avx512_vnni\n"  # this kind of dev machine
@@ -150,3 +153,19 @@ def test_the_compiled_pointnet_computes_what_the_eager_one_does():
 def test_adam_is_fused_on_cuda_only():
     assert adam_options(CPU) == {}
     assert adam_options(torch.device("cuda", 0)) == {"fused": True}
+
+
+def test_importing_the_trainer_does_not_load_the_compiler():
+    # torch._dynamo costs seconds to import: a process that never compiles (assemble, evaluate,
+    # a short training run) must not pay for it.
+    code = ("import sys, spaformer.cli, spaformer.engine.trainer, spaformer.engine.speed, spaformer.models; "
+            "print('torch._dynamo' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_a_compiled_encoder_keeps_its_fused_layer_out_of_the_graph():
+    enc = PointNetEncoder((8, 16), 4, fused_pool=True)
+    assert enc._fused_layer is linear_bn_relu_max
+    configure_step(enc, TrainConfig(compile=True, fused_pointnet_pool=True), CPU, shapes=1)
+    assert enc._fused_layer is not linear_bn_relu_max and enc.fused_pool  # the compiler-disabled twin

@@ -200,5 +200,6 @@ def configure_step(model: nn.Module, train_cfg, device: torch.device, cpuinfo: s
         if isinstance(module, PointNetEncoder):
             module.fused_pool = fused
             if compiled and not isinstance(module.forward, CompiledOrEager):
+                module.prepare_compile()
                 module.forward = CompiledOrEager(module, log)
     return StepSettings(bf16, reason, fused, compiled, compile_reason, torch.get_num_threads())

@@ -43,6 +43,7 @@ class PointNetEncoder(nn.Module):
                                   nn.Linear(feature_dim, feature_dim))
         self.feature_dim = feature_dim
         self.fused_pool = fused_pool
+        self._fused_layer = linear_bn_relu_max  # the fused path's last layer + pool (see prepare_compile)
 
     def forward(self, points: Tensor) -> Tensor:
         t, n, _ = points.shape
@@ -51,7 +52,14 @@ class PointNetEncoder(nn.Module):
             return self.head(per_point.max(dim=1).values)
         hidden = self.point_mlp[:-3](points.reshape(t * n, 3)).view(t, n, -1)
         linear, bn = self.point_mlp[-3], self.point_mlp[-2]
-        return self.head(linear_bn_relu_max(hidden, linear, bn))
+        return self.head(self._fused_layer(hidden, linear, bn))
+
+    def prepare_compile(self) -> None:
+        """Keep the fused last layer out of ``torch.compile`` (traced, its activation checkpointing
+        made a paper-size step 10x slower): called by :mod:`spaformer.engine.speed` before it
+        compiles this encoder. Not done at import: ``torch.compiler.disable`` loads the compiler,
+        seconds that a process which never compiles should not pay."""
+        self._fused_layer = torch.compiler.disable(linear_bn_relu_max, recursive=True)
 
 
 def _as_float32(t: Tensor) -> Tensor:
@@ -83,7 +91,6 @@ def _chunked(fn, x: Tensor, per_chunk: int, *args) -> list[Tensor]:
     return out
 
 
-@torch.compiler.disable(recursive=True)
 def linear_bn_relu_max(x: Tensor, linear: nn.Linear, bn: nn.BatchNorm1d, chunk_points: int | None = None) -> Tensor:
     """``relu(bn(linear(x))).max(dim=1).values`` without the (T * N, C) activations.
 
