@@ -41,6 +41,10 @@ data:
   jitter: 0.003
   merge_probability: 0.3
   merge_max_members: 3
+  # Part merging rebuilds a merged shape's frames, symmetry flags and contacts: ~0.8 s per batch of
+  # 32 in the main process. One loader process next to one torch thread doubles the updates per
+  # hour on 2 cores (50 updates: 56.3 s without the worker, 29.6 s with it and identical losses,
+  # 41.6 s with it and 2 torch threads; docs/performance.md, "Data loading").
   num_workers: 1
 optim:
   lr: 1.0e-3
@@ -56,6 +60,7 @@ train:
   epochs: 70
   batch_size: 32
   val_every: 5
+  threads: 1  # the other core loads the data (data.num_workers above)
   bf16: false  # float32 everywhere: the shipped run's numbers, comparable on any CPU
   snapshot_every: 10  # checkpoints/step-N every 1,000 updates: the real-furniture learning curve
   seed: 0
