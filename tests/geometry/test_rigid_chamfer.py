@@ -9,7 +9,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spaformer.geometry.chamfer import chamfer_batched, chamfer_packed
-from spaformer.geometry.kdtree import build_tree, kdtree_threads, query_tree, search_in_threads, thread_count
+from spaformer.geometry.kdtree import (
+    build_tree,
+    kdtree_threads,
+    nearest_sq_distances,
+    query_tree,
+    search_in_threads,
+    thread_count,
+)
 from spaformer.geometry.rigid_chamfer import assembled_chamfer, canonical_trees, rigid_copy_chamfer
 from spaformer.geometry.rotation import apply_pose, random_quaternions
 
@@ -123,6 +130,17 @@ def test_query_tree_marks_points_beyond_the_bound():
         d, idx = query_tree(tree, np.array([[0.9, 0, 0], [5.0, 0, 0]]), max_distance=0.5)
     assert idx.tolist() == [1, -1]
     assert d[0] == pytest.approx(0.01) and np.isinf(d[1])
+
+
+def test_nearest_sq_distances_lists_the_k_nearest_nearest_first():
+    pts = np.array([[0.0, 0, 0], [1.0, 0, 0], [3.0, 0, 0]])
+    tree = build_tree(pts)
+    with kdtree_threads(1):
+        d = nearest_sq_distances(tree, pts, k=2)
+    # each point finds itself (0) and then its nearest other point: 1, 1 and 2 away
+    np.testing.assert_array_equal(d, [[0.0, 1.0], [0.0, 1.0], [0.0, 4.0]])
+    with pytest.raises(ValueError, match="k must be 1 to the tree's 3 points"):
+        nearest_sq_distances(tree, pts, k=4)
 
 
 def test_thread_count():

@@ -11,9 +11,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from spaformer.geometry.chamfer import nearest_neighbors
+from spaformer.geometry.kdtree import build_tree, kdtree_threads, nearest_sq_distances, query_tree
 
 GROUP_TOLERANCE = 0.1
 SYM_TOLERANCE = 1.0  # multiples of the sampling floor (see reflection_flags)
@@ -54,19 +54,23 @@ def geometric_groups(
     return ids
 
 
+def _floor(tree, pts: np.ndarray) -> float:
+    """Mean squared distance from each point of ``pts`` (N, 3), N >= 2, to its nearest other point
+    (``tree``: the KD-tree of ``pts``; duplicated points count as distance 0)."""
+    return float(np.mean(nearest_sq_distances(tree, pts, k=2)[:, 1]))
+
+
 def sampling_floor(canonical_points: np.ndarray) -> np.ndarray:
     """Mean squared distance from each point to its nearest other point, per part: (P, N, 3) -> (P,).
 
     The chamfer distance of two samplings of the same surface is of this size, so it is the scale
     below which a part and a transformed copy of it cannot be told apart.
     """
-    out = np.empty(len(canonical_points))
-    for i, pts in enumerate(np.asarray(canonical_points, dtype=np.float64)):
-        if len(pts) < 2:
-            out[i] = 0.0
-            continue
-        d, _ = cKDTree(pts).query(pts, k=2)
-        out[i] = float(np.mean(np.square(d[:, 1])))
+    out = np.zeros(len(canonical_points))
+    with kdtree_threads(1):
+        for i, pts in enumerate(np.asarray(canonical_points, dtype=np.float64)):
+            if len(pts) >= 2:
+                out[i] = _floor(build_tree(pts), pts)
     return out
 
 
@@ -80,23 +84,24 @@ def reflection_flags(canonical_points: np.ndarray, tolerance: float = SYM_TOLERA
     axes give 0.46-0.78 times the floor and asymmetric ones 1.04-65 times, so tolerance 1 separates
     them at every density. (A rule relative to the box size instead flags most L-shapes as
     symmetric along every axis.)
+
+    One KD-tree per part serves the floor and all three mirrors: a reflection M is an isometry, so
+    ``|p_i - M p_j| = |M p_i - p_j|`` and the mirror copy's points can query the part's own tree;
+    both chamfer directions hold the same nearest distances, so one direction counted twice is
+    the chamfer distance.
     """
-    pts = torch.as_tensor(np.asarray(canonical_points, dtype=np.float64))
-    p, n = pts.shape[0], pts.shape[1]
-    mirrored = pts[:, None].repeat(1, 3, 1, 1)  # (P, 3, N, 3)
-    for axis in range(3):
-        mirrored[:, axis, :, axis] *= -1
-    # A reflection is an isometry, so both chamfer directions hold the same nearest distances
-    # (|p_i - M p_j| = |M p_i - p_j|): one direction, counted twice, is the chamfer distance.
-    src = pts[:, None].expand(p, 3, n, 3).reshape(-1, 3)
-    ref = mirrored.reshape(-1, 3)
-    offsets = torch.arange(3 * p + 1) * n
-    nn = nearest_neighbors(src, offsets, ref, offsets)
-    d = (src - ref[nn]).square().sum(-1)
-    one_way = torch.zeros(3 * p, dtype=d.dtype).index_add(0, torch.arange(3 * p).repeat_interleave(n), d) / n
-    cd = (one_way + one_way).reshape(p, 3).numpy()
-    floor = sampling_floor(canonical_points)
-    return cd < tolerance * floor[:, None] + 1e-12
+    pts_all = np.asarray(canonical_points, dtype=np.float64)
+    flags = np.zeros((len(pts_all), 3), dtype=bool)
+    with kdtree_threads(1):
+        for i, pts in enumerate(pts_all):
+            tree = build_tree(pts)
+            floor = _floor(tree, pts) if len(pts) >= 2 else 0.0
+            for axis in range(3):
+                mirrored = pts.copy()
+                mirrored[:, axis] *= -1
+                cd = 2.0 * float(np.mean(query_tree(tree, mirrored)[0]))
+                flags[i, axis] = cd < tolerance * floor + 1e-12
+    return flags
 
 
 def find_contacts(

@@ -78,6 +78,17 @@ def build_tree(points: np.ndarray) -> KDTree:
     return KDTree(pts)
 
 
+def nearest_sq_distances(tree: KDTree, points: np.ndarray, k: int) -> np.ndarray:
+    """Squared distances (m, k) float64 from every query point (m, 3) to its ``k`` nearest tree
+    points, nearest first (a query point that is also a tree point has itself first, at 0). Call
+    inside :func:`kdtree_threads`."""
+    if k < 1 or k > tree.n:
+        raise ValueError(f"k must be 1 to the tree's {tree.n} points, got {k}")
+    q = np.ascontiguousarray(points, dtype=np.float64)
+    d, _ = tree.query(q, k=k, sqr_dists=True)
+    return np.asarray(d, dtype=np.float64).reshape(len(q), k)
+
+
 def query_tree(tree: KDTree, points: np.ndarray, max_distance: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
     """Nearest tree point of every query point (m, 3): squared distances (m,) float64 and indices
     (m,) int64; where no tree point is closer than ``max_distance`` (Euclidean) the index is -1
