@@ -212,3 +212,14 @@ def test_compare_runs_sums_epochs_and_reads_the_validations(tmp_path, capsys):
     assert png.stat().st_size > 1000
     with pytest.raises(FileNotFoundError, match="no metrics.csv"):
         compare_runs.read_run(tmp_path / "missing")
+
+
+def test_profile_train_step_quick_times_every_phase(tmp_path):
+    import profile_train_step
+
+    out = tmp_path / "profile.json"
+    assert profile_train_step.main(["--quick", "--out", str(out)]) == 0
+    (row,) = load(out)["results"]
+    phases = [row[f"{p}_ms"] for p in profile_train_step.PHASES]
+    assert all(v >= 0 for v in phases) and row["step_ms"] == pytest.approx(sum(phases))
+    assert row["step"] == "fp32" and row["bf16"] is False and row["compile"] is False
