@@ -10,9 +10,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import torch
 
-from spaformer.geometry.chamfer import nearest_neighbors
 from spaformer.geometry.kdtree import build_tree, kdtree_threads, nearest_sq_distances, query_tree
 
 GROUP_TOLERANCE = 0.1
@@ -114,32 +112,30 @@ def find_contacts(
     Returns ``pairs`` (K, 2) int64 sorted by (i, j) and ``point_index`` (K,) int64: the index in
     part i's cloud of its contact point (the same index addresses its canonical point).
     """
-    pts = torch.as_tensor(np.asarray(assembled_points, dtype=np.float64))
-    p, n = pts.shape[0], pts.shape[1]
+    pts = np.asarray(assembled_points, dtype=np.float64)
+    p = pts.shape[0]
     ii, jj = np.triu_indices(p, k=1)
     # Only pairs whose bounding boxes come within the threshold can touch (the points' distance is
     # at least the boxes' gap, also in floating point), so the others are skipped.
-    lo, hi = pts.amin(dim=1).numpy(), pts.amax(dim=1).numpy()
+    lo, hi = pts.min(axis=1), pts.max(axis=1)
     gap = np.maximum(0.0, np.maximum(lo[jj] - hi[ii], lo[ii] - hi[jj]))
     near = np.square(gap).sum(axis=1) < threshold
-    ii, jj = ii[near], jj[near]
-    if len(ii) == 0:
-        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
-    src = pts[torch.as_tensor(ii)].reshape(-1, 3)
-    ref = pts[torch.as_tensor(jj)].reshape(-1, 3)
-    offsets = torch.arange(len(ii) + 1) * n
     # Points with no neighbour within the threshold (most of them) end their search early (-1).
     bound = float(np.sqrt(threshold)) * (1 + 1e-6)
-    nn = nearest_neighbors(src, offsets, ref, offsets, max_distance=bound).reshape(len(ii), n)
-    dist = (src.reshape(len(ii), n, 3) - ref[nn.reshape(-1)].reshape(len(ii), n, 3)).square().sum(-1)
-    dist = torch.where(nn >= 0, dist, torch.full_like(dist, math.inf))
-    best_a = dist.argmin(dim=1)
-    best_d = dist[torch.arange(len(ii)), best_a]
-    best_b = nn[torch.arange(len(ii)), best_a] - offsets[:-1]
+    trees: dict[int, object] = {}  # one KD-tree per part, shared by all its pairs
     rows = []
-    for k in np.flatnonzero(best_d.numpy() < threshold):
-        rows.append((ii[k], jj[k], int(best_a[k])))
-        rows.append((jj[k], ii[k], int(best_b[k])))
+    with kdtree_threads(1):
+        for i, j in zip(ii[near], jj[near], strict=True):
+            if j not in trees:
+                trees[j] = build_tree(pts[j])
+            nn = query_tree(trees[j], pts[i], bound)[1]
+            found = nn >= 0
+            dist = np.full(len(nn), math.inf)
+            dist[found] = np.square(pts[i][found] - pts[j][nn[found]]).sum(-1)
+            a = int(np.argmin(dist))  # the first of the closest points
+            if dist[a] < threshold:
+                rows.append((int(i), int(j), a))
+                rows.append((int(j), int(i), int(nn[a])))
     if not rows:
         return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     rows.sort()
