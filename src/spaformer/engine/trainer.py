@@ -278,7 +278,6 @@ class Trainer:
             guard = DivergenceGuard.from_checkpoint(last_dir, loaded.meta)
             if ctx.is_main:
                 self.log(f"resuming {self.run_dir} after epoch {start_epoch} (step {step})")
-        per_rank_batch = max(1, cfg.train.batch_size // ctx.world_size)
         epochs_left = max(0, cfg.train.epochs - start_epoch)
         shapes_left = epochs_left * len(self._epoch_order(train_ds, start_epoch, ctx)) if epochs_left else 0
         # bf16 autocast, torch.compile and the fused pool of the PointNet (spaformer.engine.speed)
@@ -290,6 +289,7 @@ class Trainer:
             net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
                                                       else None)
         writer = self._tensorboard(step) if ctx.is_main else None
+        per_rank_batch = max(1, cfg.train.batch_size // ctx.world_size)
         meta_base = {
             "model": ckpt.model_meta(cfg.model_name(), model_cfg),
             "experiment": cfg.to_dict(),
