@@ -23,6 +23,7 @@ def two_shipped(tmp_path, monkeypatch) -> Path:
     shutil.copytree(real, root / "general")
     meta = json.loads((root / "general" / "checkpoint.json").read_text())
     meta["step"], meta["metrics"], meta["note"] = 1234, {"PA": 61.234, "SR": 20.0}, "a general model"
+    meta["init_from"] = {"checkpoint": "quickstart", "step": 880, "data": "abc"}  # trained on from quickstart
     (root / "general" / "checkpoint.json").write_text(json.dumps(meta))
     monkeypatch.setattr(weights, "_weights_root", lambda: root)
     return root
@@ -41,7 +42,9 @@ def test_weights_command_lists_every_shipped_folder(two_shipped, capsys):
     assert main(["weights"]) == 0
     out = capsys.readouterr().out
     assert out.index("general:") < out.index("quickstart:")
-    assert "updates: 1234" in out and "PA 61.23  SR 20.00" in out and "note:    a general model" in out
+    assert "updates: 1234 (epoch" in out and "), after 880 updates of quickstart" in out
+    assert out.count("after 880 updates") == 1  # the quickstart card has no init_from
+    assert "PA 61.23  SR 20.00" in out and "note:    a general model" in out
     assert "2000 shapes" in out and "256 points per part" in out  # the quickstart data, from its card
     assert main(["weights", "general", "--json"]) == 0
     (card,) = json.loads(capsys.readouterr().out)

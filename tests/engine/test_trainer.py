@@ -10,21 +10,8 @@ from pathlib import Path
 import pytest
 from safetensors.torch import load_file
 
-from spaformer.engine.config import load_config
 from spaformer.engine.trainer import RunExistsError, Trainer, TrainingError
-
-TINY = [
-    "model.pointnet_widths=[16,32]", "model.feature_dim=32", "model.d_model=32", "model.num_heads=4",
-    "model.ffn_dim=64", "model.num_layers=2", "model.dropout=0.0", "model.max_parts=8",
-]
-
-
-
-def tiny_config(data: Path, out: Path, *extra: str):
-    return load_config("quickstart", [*TINY, f"data.path={data}", f"train.out_dir={out}",
-                                      "train.epochs=3", "train.batch_size=4", "train.val_every=1",
-                                      "train.progress=false", "train.threads=1", "loss.matching_points=16",
-                                      *extra])
+from testkit.configs import TINY_SPAFORMER, tiny_config
 
 
 def test_training_writes_checkpoints_logs_and_curves(tiny_dataset, tmp_path):
@@ -96,7 +83,7 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tiny_dataset, tmp_pat
 
 
 def _train_cmd(data: Path, out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "spaformer", "train", "quickstart", *TINY, f"data.path={data}",
+    return [sys.executable, "-m", "spaformer", "train", "quickstart", *TINY_SPAFORMER, f"data.path={data}",
             f"train.out_dir={out}", "train.epochs=4", "train.batch_size=2", "train.progress=false",
             "train.threads=1", "train.val_every=2", "loss.matching_points=16", *extra]
 
@@ -137,7 +124,7 @@ def _csv_without_timing(run: Path) -> list[list[str]]:
 def test_torchrun_two_cpu_processes_train_one_checkpoint(tiny_dataset, tmp_path):
     out = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
-           "-m", "spaformer", "train", "quickstart", *TINY, f"data.path={tiny_dataset}",
+           "-m", "spaformer", "train", "quickstart", *TINY_SPAFORMER, f"data.path={tiny_dataset}",
            f"train.out_dir={out}", "train.epochs=2", "train.batch_size=4", "train.progress=false",
            "train.threads=1", "loss.matching_points=16"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
@@ -161,3 +148,43 @@ def test_a_training_mix_with_augmentation_trains_and_validates_on_every_dataset(
     assert abs(row["val_PA"] - want) < 1e-9
     meta = json.loads((result.last_checkpoint / "checkpoint.json").read_text())
     assert meta["data"]["inputs"] == {"points": 24, "resample": False, "jitter": 0.0}
+
+
+def test_init_from_starts_from_a_checkpoints_weights_with_a_fresh_schedule(tiny_dataset, tmp_path):
+    import torch
+
+    from spaformer.engine.checkpoint import CheckpointError, load_checkpoint
+    from spaformer.engine.weights import shipped_meta
+
+    first = Trainer(tiny_config(tiny_dataset, tmp_path / "first", "train.epochs=2"), log=lambda s: None).fit()
+    parent = load_checkpoint(first.last_checkpoint)
+    start = str(first.last_checkpoint)
+    # at a learning rate of 1e-9 the run ends where it started: at the parent's weights
+    logs: list[str] = []
+    cfg = tiny_config(tiny_dataset, tmp_path / "second", "train.epochs=1", "optim.lr=1e-9",
+                      f"train.init_from={start}")
+    second = Trainer(cfg, log=logs.append).fit()
+    child = load_checkpoint(second.last_checkpoint)
+    assert child.state_dict.keys() == parent.state_dict.keys()
+    learned = [k for k in parent.state_dict if "running_" not in k and "num_batches" not in k]  # not BN stats
+    assert all(torch.allclose(child.state_dict[k], parent.state_dict[k], atol=1e-6) for k in learned)
+    fresh = Trainer(tiny_config(tiny_dataset, tmp_path / "fresh", "train.epochs=1", "optim.lr=1e-9"),
+                    log=lambda s: None).fit()
+    scratch = load_checkpoint(fresh.last_checkpoint).state_dict
+    assert not any(torch.allclose(scratch[k], parent.state_dict[k], atol=1e-6) for k in learned if "weight" in k)
+    steps = first.history[0]["step"]
+    assert second.history[0]["step"] == steps  # the update count starts fresh
+    assert second.history[0]["lr"] == pytest.approx(1e-9)
+    assert child.meta["init_from"] == {"checkpoint": start, "step": 2 * steps,
+                                       "data": parent.meta["data"]["hash"]}
+    assert shipped_meta(child.meta)["init_from"]["step"] == 2 * steps
+    assert any("starting from the weights of" in s and f"after {2 * steps} updates" in s for s in logs)
+    # resuming reads the run's own checkpoint and keeps where its weights came from
+    resumed = Trainer(tiny_config(tiny_dataset, tmp_path / "second", "train.epochs=2", "optim.lr=1e-9",
+                                  f"train.init_from={start}"), resume=True, log=lambda s: None).fit()
+    assert load_checkpoint(resumed.last_checkpoint).meta["init_from"]["step"] == 2 * steps
+    # another model config is refused, naming the entry, before a run directory is made
+    wider = tiny_config(tiny_dataset, tmp_path / "third", "model.ffn_dim=128", f"train.init_from={start}")
+    with pytest.raises(CheckpointError, match="ffn_dim: 64 there, 128 here"):
+        Trainer(wider, log=lambda s: None).fit()
+    assert not (tmp_path / "third").exists()

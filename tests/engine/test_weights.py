@@ -105,3 +105,13 @@ def test_export_copies_weights_only(tmp_path):
     load_checkpoint(dst).build_model()
     with pytest.raises(FileExistsError):
         export_checkpoint(src, dst)
+
+
+def test_shipped_label_names_shipped_weights_and_their_sub_directories(tmp_path):
+    from spaformer.engine.weights import shipped_checkpoint, shipped_label
+
+    general = shipped_checkpoint("general")
+    assert shipped_label(general) == "general"
+    assert shipped_label(general / "order_predictor") == "general/order_predictor"
+    assert shipped_label(general.parent) is None  # the folder of all shipped weights is not one of them
+    assert shipped_label(tmp_path) is None

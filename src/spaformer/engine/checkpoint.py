@@ -243,11 +243,14 @@ def save_checkpoint(
     model: nn.Module,
     meta: dict[str, Any],
     training_state: dict[str, Any] | None = None,
+    attachments: dict[str, Path] | None = None,
 ) -> Path:
     """Write a checkpoint directory by the save protocol of the module docstring: stopped at any
     instant, the newest complete checkpoint is the previous or the new one. ``meta`` must hold
-    ``model`` (see :func:`model_meta`). An OSError (a full disk) raises CheckpointError naming the
-    checkpoint; the previous checkpoint is kept."""
+    ``model`` (see :func:`model_meta`). ``attachments``: sub-directory name -> another checkpoint
+    directory whose weights and checkpoint.json are saved inside this one, in the same atomic
+    write (e.g. the ``order_predictor/`` a run trained with). An OSError (a full disk) raises
+    CheckpointError naming the checkpoint; the previous checkpoint is kept."""
     out = Path(path)
     tmp = _sibling(out, TMP_SUFFIX)
     old = _sibling(out, OLD_SUFFIX)
@@ -267,6 +270,11 @@ def save_checkpoint(
         os.mkdir(tmp)
         for name, data in blobs.items():
             _write_file(tmp / name, data)
+        for sub, src in (attachments or {}).items():
+            os.mkdir(tmp / sub)
+            for name in ("model.safetensors", META_FILE):
+                _write_file(tmp / sub / name, (Path(src) / name).read_bytes())
+            _fsync_dir(tmp / sub)
         _write_file(tmp / META_FILE, record)  # the commit record: from here on tmp is complete
         _fsync_dir(tmp)
         if out.exists():

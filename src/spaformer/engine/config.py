@@ -42,6 +42,12 @@ class DataConfig:
     with ``path``'s, mix_weights: one sampling weight per dataset (``path`` first; null: their
     sizes); epoch_shapes: shapes per epoch (null: every training shape once). Validation runs on
     every dataset's validation split.
+
+    order_predictor / predicted_order_share: train a pose model on the orders it will get at test
+    time: each training shape is, with probability ``predicted_order_share``, put into the order
+    that this order predictor gives (an order-predictor checkpoint, or a pose checkpoint or
+    shipped name with one attached; it must predict ``order``'s pattern), else into ``order``.
+    Validation stays in ``order`` (the ground truth's).
     """
 
     path: str = "data/synthetic-quickstart"
@@ -62,6 +68,9 @@ class DataConfig:
     mix: list[str] | None = None
     mix_weights: list[float] | None = None
     epoch_shapes: int | None = None
+    # Training on predicted orders (spaformer.engine.ordering.with_predicted_orders).
+    order_predictor: str | None = None
+    predicted_order_share: float = 0.0
 
     def input_config(self, training: bool = True) -> InputConfig:
         """The model's input draw; for evaluation the same points without resampling or jitter."""
@@ -101,6 +110,12 @@ class DataConfig:
                 raise ConfigError(f"data.mix_weights must be >= 0 and not all 0, got {self.mix_weights}")
         if self.epoch_shapes is not None and self.epoch_shapes < 1:
             raise ConfigError(f"data.epoch_shapes must be >= 1 or null, got {self.epoch_shapes}")
+        if not 0.0 <= self.predicted_order_share <= 1.0:
+            raise ConfigError(f"data.predicted_order_share must be from 0 to 1, got {self.predicted_order_share}")
+        if (self.order_predictor is None) != (self.predicted_order_share == 0):
+            raise ConfigError("data.order_predictor and data.predicted_order_share > 0 go together (got "
+                              f"order_predictor={self.order_predictor!r}, predicted_order_share="
+                              f"{self.predicted_order_share})")
 
 
 @dataclass
@@ -156,6 +171,11 @@ class TrainConfig:
     All three: :mod:`spaformer.engine.speed`.
     snapshot_every: also keep the weights of every N-th epoch, for good, in
     ``checkpoints/step-<updates>/`` (a learning curve on a test set; null: none).
+    init_from: start from the weights of this checkpoint (a checkpoint directory, a run directory:
+    its best checkpoint, or the name of shipped weights, e.g. ``general``) instead of a random
+    initialisation; the model config must be the checkpoint's. The optimizer, the learning-rate
+    schedule and the update count start fresh; ``--resume`` continues the run's own checkpoint
+    and does not read it again.
     """
 
     epochs: int = 800
@@ -169,6 +189,7 @@ class TrainConfig:
     fused_pointnet_pool: bool = False
     compile: Literal["auto"] | bool = "auto"
     snapshot_every: int | None = None
+    init_from: str | None = None
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -191,6 +212,9 @@ class TrainConfig:
             raise ConfigError(f"train.compile must be auto, true or false, got {self.compile!r}")
         if self.device not in ("auto", "cpu") and not self.device.startswith("cuda"):
             raise ConfigError(f"train.device must be auto, cpu or cuda[:N], got {self.device!r}")
+        if self.init_from is not None and not (isinstance(self.init_from, str) and self.init_from.strip()):
+            raise ConfigError(f"train.init_from must be a checkpoint path or shipped weights name, got "
+                              f"{self.init_from!r}")
 
 
 @dataclass

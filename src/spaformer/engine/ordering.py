@@ -205,6 +205,42 @@ def _compose(first: Sequence[np.ndarray], then: Sequence[np.ndarray]) -> list[np
     return [np.asarray(f)[np.asarray(t)] for f, t in zip(first, then, strict=True)]
 
 
+def predicted_orders(order_model: LoadedOrderPredictor, batch: AssemblyBatch) -> list[np.ndarray]:
+    """Per shape, the order predictor's order of the batch's slots, predicted from the parts in
+    source order (so that no tie is broken by a slot order that could carry the ground truth)."""
+    first = input_order(batch)
+    return _compose(first, order_model.orders(reorder_batch(batch, first)))
+
+
+def with_predicted_orders(batch: AssemblyBatch, order_model: LoadedOrderPredictor, chosen: Sequence[bool]
+                          ) -> AssemblyBatch:
+    """The batch with every shape b where ``chosen[b]`` in the order predictor's order (the others
+    keep their slots): what a pose model trained on predicted orders sees (``data.order_predictor``)."""
+    if len(chosen) != batch.batch_size:
+        raise ValueError(f"{len(chosen)} choices for a batch of {batch.batch_size} shapes")
+    if not any(chosen):
+        return batch
+    offsets = batch.part_offsets.tolist()
+    keep = [np.arange(b - a, dtype=np.int64) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    pred = predicted_orders(order_model, batch)
+    return reorder_batch(batch, [pred[b] if c else keep[b] for b, c in enumerate(chosen)])
+
+
+def resolve_order_predictor(spec: str | os.PathLike, device: torch.device | str = "cpu") -> LoadedOrderPredictor:
+    """An order predictor from an order-predictor checkpoint, or from a pose checkpoint (a
+    directory, a run directory or the name of shipped weights) that has one attached."""
+    from spaformer.engine.weights import resolve_weights
+
+    d, meta = read_checkpoint_meta(resolve_weights(spec))
+    if meta["model"]["name"] == "order_predictor":
+        return load_order_predictor(d, device)
+    attached = order_predictor_dir(d)
+    if attached is None:
+        raise CheckpointError(f"{spec}: a {meta['model']['name']!r} checkpoint with no {ORDER_PREDICTOR_DIR}/, "
+                              f"and not an order predictor itself")
+    return load_order_predictor(attached, device)
+
+
 @dataclass
 class OrderedPredictor:
     """A pose predictor that sees every shape in the order of ``spec`` (module docstring).
@@ -273,7 +309,7 @@ class OrderedPredictor:
         if kind == "input" or (kind == "refine" and self.order_model is None):
             return first
         assert self.order_model is not None
-        return _compose(first, self.order_model.orders(reorder_batch(batch, first)))
+        return predicted_orders(self.order_model, batch)
 
     def _poses(self, batch: AssemblyBatch, orders: Sequence[np.ndarray]) -> Tensor:
         pred = self.predict(reorder_batch(batch, orders)).to("cpu", torch.float32)

@@ -6,6 +6,7 @@ A run directory holds everything of one experiment::
     checkpoints/last/      written every ``train.checkpoint_every`` epochs (atomic)
     checkpoints/best/      the epoch with the best validation PA (whole val split)
     checkpoints/step-N/    with ``train.snapshot_every``: the weights after N updates, kept for good
+    checkpoints/*/order_predictor/   with ``data.order_predictor``: the order predictor trained with
     metrics.csv            one row per epoch (train losses, lr, validation metrics)
     tensorboard/           the same as TensorBoard scalars
     curves.png             training curves
@@ -13,6 +14,10 @@ A run directory holds everything of one experiment::
 Determinism: every epoch's shuffle depends only on (seed, epoch) and the RNG states are saved in the
 checkpoint, so a run killed at any moment and resumed with ``--resume`` replays the interrupted
 epoch from its start and ends with the same weights as an uninterrupted run (on CPU).
+
+A run may start from other weights (``train.init_from``: fine-tuning, a longer run of shipped
+weights) and may see a share of its training shapes in an order predictor's order instead of the
+ground truth's (``data.order_predictor``), the orders it meets at test time.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import math
 import os
 import time
@@ -46,6 +52,12 @@ from spaformer.engine.distributed import (
     shutdown_distributed,
 )
 from spaformer.engine.divergence import DivergenceError, DivergenceGuard, TrainingError  # noqa: F401 (re-exported)
+from spaformer.engine.ordering import (
+    ORDER_PREDICTOR_DIR,
+    LoadedOrderPredictor,
+    resolve_order_predictor,
+    with_predicted_orders,
+)
 from spaformer.engine.rundir import prepare_run_dir
 from spaformer.engine.speed import adam_options, configure_step
 from spaformer.models.registry import build_model
@@ -164,6 +176,33 @@ def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
     os.replace(tmp, path)
 
 
+def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """The weights of ``train.init_from`` (a checkpoint, run directory or shipped name) for a run
+    whose model is ``model_name`` with ``model_config``, and where they came from (``checkpoint``:
+    the shipped name or the directory given, ``step``: the updates they had, ``data``: their
+    training data's content hash).
+
+    Raises CheckpointError when the checkpoint's model or any of its config entries differs.
+    """
+    from spaformer.engine.weights import resolve_weights, shipped_label
+
+    loaded = ckpt.load_checkpoint(resolve_weights(spec))
+    want = json.loads(json.dumps(ckpt.model_meta(model_name, model_config)))
+    have = {"name": loaded.model_name, "config": loaded.model_config}
+    if have["name"] != want["name"]:
+        raise ckpt.CheckpointError(f"train.init_from {spec}: a {have['name']!r} checkpoint, but this run trains "
+                                   f"{want['name']!r}")
+    keys = sorted(set(want["config"]) | set(have["config"]))
+    differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
+              if have["config"].get(k) != want["config"].get(k)]
+    if differ:
+        raise ckpt.CheckpointError(f"train.init_from {spec}: its model config differs from this run's ("
+                                   + "; ".join(differ) + ")")
+    source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
+              "data": (loaded.meta.get("data") or {}).get("hash")}
+    return loaded.state_dict, source
+
+
 def _subset(ds: AssemblyDataset, limit: int | None) -> torch.utils.data.Dataset:
     return Subset(ds, range(min(limit, len(ds)))) if limit is not None else ds
 
@@ -246,10 +285,19 @@ class Trainer:
         stores = [open_dataset(path) for path in cfg.data.dataset_paths()]
         store = stores[0]
         train_ds, val_sets = self._datasets(stores)
+        model_cfg = cfg.model_config()
+        # Bad starting weights fail before the run directory is made too.
+        init_weights, init_source = (initial_weights(cfg.train.init_from, cfg.model_name(), model_cfg)
+                                     if cfg.train.init_from and not self.resume else (None, None))
+        order_model = self._order_model(log=ctx.is_main)
         self._prepare_run_dir(ctx, store)
         torch.manual_seed(cfg.train.seed)
-        model_cfg = cfg.model_config()
         model = build_model(cfg.model_name(), model_cfg).to(device)
+        if init_weights is not None:
+            model.load_state_dict(init_weights)
+            if ctx.is_main:
+                self.log(f"starting from the weights of {init_source['checkpoint']} "
+                         f"(after {init_source['step']} updates)")
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay,
                                      **adam_options(device))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
@@ -275,6 +323,7 @@ class Trainer:
             step = int(loaded.meta["step"])
             history = list(loaded.meta.get("history", []))
             best = loaded.meta.get("best")
+            init_source = loaded.meta.get("init_from")
             guard = DivergenceGuard.from_checkpoint(last_dir, loaded.meta)
             if ctx.is_main:
                 self.log(f"resuming {self.run_dir} after epoch {start_epoch} (step {step})")
@@ -299,6 +348,10 @@ class Trainer:
                      "inputs": dataclasses.asdict(cfg.data.input_config(training=False)),
                      "mix": [{"path": str(s.root), "hash": s.content_hash()} for s in stores[1:]]},
         }
+        if init_source is not None:  # the updates before this run's: its model card counts both
+            meta_base["init_from"] = init_source
+        # a run trained on predicted orders keeps its order predictor in every checkpoint (--order predicted)
+        attach = {ORDER_PREDICTOR_DIR: order_model.path} if order_model is not None else None
         for epoch in range(start_epoch, cfg.train.epochs):
             net.train()
             perm = self._epoch_order(train_ds, epoch, ctx)
@@ -309,6 +362,9 @@ class Trainer:
             seen, t0 = 0, time.perf_counter()
             bar = self._bar(loader, epoch, ctx)
             for batch in bar:
+                if order_model is not None:  # a share of the shapes in the order predictor's order
+                    share = cfg.data.predicted_order_share
+                    batch = with_predicted_orders(batch, order_model, (torch.rand(batch.batch_size) < share).tolist())
                 batch = batch.to(device)
                 with speed.autocast(device):
                     pred = net(batch)
@@ -348,7 +404,7 @@ class Trainer:
                     best = {"epoch": epoch + 1, **summary}
                     ckpt.save_checkpoint(self.run_dir / "checkpoints" / "best", unwrap(net),
                                          {**meta_base, "epoch": epoch, "step": step, "metrics": summary,
-                                          "best": best})
+                                          "best": best}, attachments=attach)
             if ctx.is_main:
                 history.append(row)
                 self._log_epoch(row, writer)
@@ -357,9 +413,11 @@ class Trainer:
                 if (epoch + 1) % cfg.train.checkpoint_every == 0 or is_last:
                     training_state = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
                                       "rng": _rng_state()}
-                    ckpt.save_checkpoint(last_dir, unwrap(net), {**epoch_meta, "history": history}, training_state)
+                    ckpt.save_checkpoint(last_dir, unwrap(net), {**epoch_meta, "history": history}, training_state,
+                                         attachments=attach)
                 if cfg.train.snapshot_every and (epoch + 1) % cfg.train.snapshot_every == 0:
-                    ckpt.save_checkpoint(self.run_dir / "checkpoints" / snapshot_name(step), unwrap(net), epoch_meta)
+                    ckpt.save_checkpoint(self.run_dir / "checkpoints" / snapshot_name(step), unwrap(net), epoch_meta,
+                                         attachments=attach)
                 write_history_csv(self.run_dir / "metrics.csv", history)
                 plot_curves(self.run_dir / "curves.png", history)
             ctx.barrier()
@@ -370,6 +428,21 @@ class Trainer:
                            best["epoch"] if best else None, best, history)
 
     # -- helpers ------------------------------------------------------------------------------
+    def _order_model(self, log: bool) -> LoadedOrderPredictor | None:
+        """The order predictor of ``data.order_predictor`` (on the CPU), or None; it must predict
+        the run's ``data.order`` pattern."""
+        d = self.cfg.data
+        if d.order_predictor is None:
+            return None
+        order_model = resolve_order_predictor(d.order_predictor)
+        if order_model.pattern != d.order:
+            raise ckpt.CheckpointError(f"data.order_predictor {d.order_predictor}: predicts {order_model.pattern!r} "
+                                       f"orders, but this run trains on {d.order!r} (data.order)")
+        if log:
+            self.log(f"training on predicted orders: {d.predicted_order_share:.0%} of the shapes in the order of "
+                     f"{order_model.path}, the others in {d.order!r}")
+        return order_model
+
     def _validate(self, model: nn.Module, stores: list[AssemblyStore], device: torch.device,
                   weights: list[float] | None = None) -> dict[str, float]:
         """Metrics of the whole validation split (the best checkpoint is chosen by its PA).

@@ -27,9 +27,10 @@ from typing import Any
 WEIGHTS_DIR = "assets/weights"
 DEFAULT_WEIGHTS = "general"
 # Metadata fields copied as they are; everything else is dropped (history, best, experiment paths).
-KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versions")
+KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versions", "init_from")
 # Experiment-config entries that are machine-specific paths (dropped from the copied experiment).
-PATH_FIELDS = {("data", "path"), ("train", "out_dir"), ("train", "resume"), ("train", "init")}
+PATH_FIELDS = {("data", "path"), ("train", "out_dir"), ("train", "resume"), ("train", "init_from"),
+               ("data", "order_predictor")}
 
 
 def _checkpoint_error(msg: str) -> Exception:
@@ -82,6 +83,16 @@ def resolve_weights(spec: str | os.PathLike) -> Path:
                             f"(shipped: {shipped})")
 
 
+def shipped_label(path: str | os.PathLike) -> str | None:
+    """``path`` relative to the shipped weights' folder when it lies inside it (``general``,
+    ``general/order_predictor``), else None: how a checkpoint names shipped weights it came from."""
+    try:
+        rel = Path(path).resolve().relative_to(_weights_root().resolve())
+    except (OSError, ValueError):
+        return None
+    return rel.as_posix() if rel.parts else None
+
+
 def shipped_name(path: str | os.PathLike) -> str | None:
     """The name of the shipped checkpoint that ``path`` is (or lies in), else None.
 
@@ -119,6 +130,7 @@ class ModelCard:
     metrics: dict[str, float]
     note: str | None
     versions: dict[str, str]
+    init_from: dict[str, Any] | None = None  # trained on from other weights: their name and updates
 
     def summary(self) -> str:
         """A few lines for ``spaformer weights``: name, model, data, updates, metrics, note."""
@@ -142,7 +154,9 @@ class ModelCard:
         lines = [f"{self.name}: {self.model} ({size})",
                  f"  data:    {', '.join(parts) or 'not recorded'}",
                  f"  updates: {self.updates if self.updates is not None else '?'} "
-                 f"(epoch {self.epoch if self.epoch is not None else '?'})",
+                 f"(epoch {self.epoch if self.epoch is not None else '?'})"
+                 + (f", after {self.init_from.get('step', '?')} updates of {self.init_from.get('checkpoint', '?')}"
+                    if self.init_from else ""),
                  f"  metrics: {metrics or 'none recorded'}"]
         if self.note:
             lines.append(f"  note:    {self.note}")
@@ -161,7 +175,8 @@ def model_card(name: str) -> ModelCard:
     metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
     return ModelCard(name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
                      epoch=meta.get("epoch"), updates=meta.get("step"), data=dict(meta.get("data") or {}),
-                     metrics=metrics, note=meta.get("note"), versions=dict(meta.get("versions") or {}))
+                     metrics=metrics, note=meta.get("note"), versions=dict(meta.get("versions") or {}),
+                     init_from=meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None)
 
 
 def list_pretrained() -> list[ModelCard]:
@@ -215,4 +230,4 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
 
 
 __all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "list_pretrained", "model_card", "resolve_weights",
-           "shipped_checkpoint", "shipped_meta", "shipped_name", "shipped_names"]
+           "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name", "shipped_names"]
