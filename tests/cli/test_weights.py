@@ -51,6 +51,24 @@ def test_weights_command_lists_every_shipped_folder(two_shipped, capsys):
     assert card["name"] == "general" and card["updates"] == 1234
 
 
+def test_the_card_names_the_attached_order_predictor(two_shipped, capsys):
+    op = two_shipped / "general" / "order_predictor" / "checkpoint.json"
+    meta = json.loads(op.read_text())
+    meta["step"], meta["metrics"] = 2000, {"kendall_tau": 0.8481, "exact_match": 39.66}
+    meta["init_from"] = {"checkpoint": "general/order_predictor", "step": 1000, "data": None}
+    op.write_text(json.dumps(meta))
+    assert main(["weights", "general"]) == 0
+    out = capsys.readouterr().out
+    assert ("  order:   order predictor (diagonal), 2000 updates after 1000 of general/order_predictor; "
+            "validation Kendall tau 0.848, exact match 39.7 %") in out
+    shutil.rmtree(op.parent)  # without one, no such line
+    assert main(["weights", "general", "--json"]) == 0
+    (card,) = json.loads(capsys.readouterr().out)
+    assert card["order_predictor"] is None
+    assert main(["weights", "general"]) == 0
+    assert "order predictor" not in capsys.readouterr().out
+
+
 def test_an_unknown_name_lists_the_shipped_ones(two_shipped, capsys):
     assert main(["weights", "nope"]) == 1
     err = capsys.readouterr().err

@@ -40,10 +40,10 @@ from spaformer.data.orders import DEFAULT_ORDER, ORDER_PATTERNS, pattern_order
 from spaformer.data.record import validate_order
 from spaformer.data.reorder import input_order, reorder_batch, unpermute
 from spaformer.engine.checkpoint import CheckpointError, load_checkpoint, read_checkpoint_meta
+from spaformer.engine.weights import ORDER_PREDICTOR_DIR
 from spaformer.geometry.rotation import apply_pose
 from spaformer.scoring.order_metrics import OrderRecord, summarize_orders
 
-ORDER_PREDICTOR_DIR = "order_predictor"
 ORDER_MODES = ("predicted", "input", "refine")
 # Patterns that a predicted assembly can be re-ordered by (refine): those computed from the parts.
 REFINABLE_PATTERNS = ("diagonal", "top_to_bottom", "bottom_to_top", "descending_size")

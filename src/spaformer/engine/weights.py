@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 WEIGHTS_DIR = "assets/weights"
+ORDER_PREDICTOR_DIR = "order_predictor"  # a pose checkpoint's order predictor (spaformer.engine.ordering)
 DEFAULT_WEIGHTS = "general"
 # Metadata fields copied as they are; everything else is dropped (history, best, experiment paths).
 KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versions", "init_from")
@@ -131,6 +132,7 @@ class ModelCard:
     note: str | None
     versions: dict[str, str]
     init_from: dict[str, Any] | None = None  # trained on from other weights: their name and updates
+    order_predictor: dict[str, Any] | None = None  # its order_predictor/: pattern, updates, metrics
 
     def summary(self) -> str:
         """A few lines for ``spaformer weights``: name, model, data, updates, metrics, note."""
@@ -158,6 +160,14 @@ class ModelCard:
                  + (f", after {self.init_from.get('step', '?')} updates of {self.init_from.get('checkpoint', '?')}"
                     if self.init_from else ""),
                  f"  metrics: {metrics or 'none recorded'}"]
+        if self.order_predictor:
+            op = self.order_predictor
+            done = op.get("init_from") or {}
+            scores = op.get("metrics") or {}
+            lines.append(f"  order:   order predictor ({op.get('pattern', '?')}), {op.get('updates', '?')} updates"
+                         + (f" after {done.get('step', '?')} of {done.get('checkpoint', '?')}" if done else "")
+                         + (f"; validation Kendall tau {scores['kendall_tau']:.3f}, exact match "
+                            f"{scores['exact_match']:.1f} %" if {"kendall_tau", "exact_match"} <= set(scores) else ""))
         if self.note:
             lines.append(f"  note:    {self.note}")
         lines.append(f"  path:    {self.path}")
@@ -173,10 +183,24 @@ def model_card(name: str) -> ModelCard:
         raise _checkpoint_error(f"{d / 'checkpoint.json'}: unreadable ({e})") from e
     model = meta.get("model") if isinstance(meta.get("model"), dict) else {}
     metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
-    return ModelCard(name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
+    return ModelCard(order_predictor=_order_predictor_card(d / ORDER_PREDICTOR_DIR),
+                     name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
                      epoch=meta.get("epoch"), updates=meta.get("step"), data=dict(meta.get("data") or {}),
                      metrics=metrics, note=meta.get("note"), versions=dict(meta.get("versions") or {}),
                      init_from=meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None)
+
+
+def _order_predictor_card(d: Path) -> dict[str, Any] | None:
+    """What ``d/checkpoint.json`` says of an attached order predictor, or None when there is none."""
+    try:
+        meta = json.loads((d / "checkpoint.json").read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    exp = meta.get("experiment") if isinstance(meta.get("experiment"), dict) else {}
+    data = exp.get("data") if isinstance(exp.get("data"), dict) else {}
+    metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
+    return {"pattern": data.get("order", "diagonal"), "updates": meta.get("step"), "metrics": metrics,
+            "init_from": meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None}
 
 
 def list_pretrained() -> list[ModelCard]:
