@@ -243,13 +243,13 @@ def save_checkpoint(
     model: nn.Module,
     meta: dict[str, Any],
     training_state: dict[str, Any] | None = None,
-    attachments: dict[str, Path] | None = None,
+    attachments: dict[str, dict[str, bytes]] | None = None,
 ) -> Path:
     """Write a checkpoint directory by the save protocol of the module docstring: stopped at any
     instant, the newest complete checkpoint is the previous or the new one. ``meta`` must hold
-    ``model`` (see :func:`model_meta`). ``attachments``: sub-directory name -> another checkpoint
-    directory whose weights and checkpoint.json are saved inside this one, in the same atomic
-    write (e.g. the ``order_predictor/`` a run trained with). An OSError (a full disk) raises
+    ``model`` (see :func:`model_meta`). ``attachments``: sub-directory name -> its files (name ->
+    bytes, e.g. another checkpoint's :func:`checkpoint_files`), saved inside this one in the same
+    atomic write (the ``order_predictor/`` a run trained with). An OSError (a full disk) raises
     CheckpointError naming the checkpoint; the previous checkpoint is kept."""
     out = Path(path)
     tmp = _sibling(out, TMP_SUFFIX)
@@ -270,10 +270,10 @@ def save_checkpoint(
         os.mkdir(tmp)
         for name, data in blobs.items():
             _write_file(tmp / name, data)
-        for sub, src in (attachments or {}).items():
+        for sub, files in (attachments or {}).items():
             os.mkdir(tmp / sub)
-            for name in ("model.safetensors", META_FILE):
-                _write_file(tmp / sub / name, (Path(src) / name).read_bytes())
+            for name, data in files.items():
+                _write_file(tmp / sub / name, data)
             _fsync_dir(tmp / sub)
         _write_file(tmp / META_FILE, record)  # the commit record: from here on tmp is complete
         _fsync_dir(tmp)
@@ -291,6 +291,12 @@ def save_checkpoint(
         raise CheckpointError(f"{out}: could not save the checkpoint ({reason}); the newest complete "
                               f"checkpoint before it is kept") from e
     return out
+
+
+def checkpoint_files(d: str | os.PathLike) -> dict[str, bytes]:
+    """The weights and checkpoint.json of checkpoint directory ``d`` as bytes (no training state):
+    what :func:`save_checkpoint` stores of it as an attachment."""
+    return {name: (Path(d) / name).read_bytes() for name in ("model.safetensors", META_FILE)}
 
 
 def resolve_checkpoint_dir(path: str | os.PathLike) -> Path:

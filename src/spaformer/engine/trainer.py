@@ -350,8 +350,9 @@ class Trainer:
         }
         if init_source is not None:  # the updates before this run's: its model card counts both
             meta_base["init_from"] = init_source
-        # a run trained on predicted orders keeps its order predictor in every checkpoint (--order predicted)
-        attach = {ORDER_PREDICTOR_DIR: order_model.path} if order_model is not None else None
+        # a run trained on predicted orders keeps its order predictor in every checkpoint (--order predicted),
+        # read once: the files of the predictor it trained with
+        attach = {ORDER_PREDICTOR_DIR: ckpt.checkpoint_files(order_model.path)} if order_model is not None else None
         for epoch in range(start_epoch, cfg.train.epochs):
             net.train()
             perm = self._epoch_order(train_ds, epoch, ctx)

@@ -182,12 +182,21 @@ def model_card(name: str) -> ModelCard:
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
         raise _checkpoint_error(f"{d / 'checkpoint.json'}: unreadable ({e})") from e
     model = meta.get("model") if isinstance(meta.get("model"), dict) else {}
-    metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
     return ModelCard(order_predictor=_order_predictor_card(d / ORDER_PREDICTOR_DIR),
                      name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
                      epoch=meta.get("epoch"), updates=meta.get("step"), data=dict(meta.get("data") or {}),
-                     metrics=metrics, note=meta.get("note"), versions=dict(meta.get("versions") or {}),
-                     init_from=meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None)
+                     metrics=_recorded_metrics(meta), note=meta.get("note"),
+                     versions=dict(meta.get("versions") or {}), init_from=_init_from(meta))
+
+
+def _recorded_metrics(meta: dict[str, Any]) -> dict[str, float]:
+    """The numeric entries of a checkpoint.json's ``metrics``."""
+    return {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
+
+
+def _init_from(meta: dict[str, Any]) -> dict[str, Any] | None:
+    """A checkpoint.json's ``init_from`` record (the weights it was trained on from), or None."""
+    return meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None
 
 
 def _order_predictor_card(d: Path) -> dict[str, Any] | None:
@@ -198,9 +207,8 @@ def _order_predictor_card(d: Path) -> dict[str, Any] | None:
         return None
     exp = meta.get("experiment") if isinstance(meta.get("experiment"), dict) else {}
     data = exp.get("data") if isinstance(exp.get("data"), dict) else {}
-    metrics = {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
-    return {"pattern": data.get("order", "diagonal"), "updates": meta.get("step"), "metrics": metrics,
-            "init_from": meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None}
+    return {"pattern": data.get("order", "diagonal"), "updates": meta.get("step"),
+            "metrics": _recorded_metrics(meta), "init_from": _init_from(meta)}
 
 
 def list_pretrained() -> list[ModelCard]:
