@@ -183,6 +183,12 @@ def test_init_from_starts_from_a_checkpoints_weights_with_a_fresh_schedule(tiny_
     resumed = Trainer(tiny_config(tiny_dataset, tmp_path / "second", "train.epochs=2", "optim.lr=1e-9",
                                   f"train.init_from={start}"), resume=True, log=lambda s: None).fit()
     assert load_checkpoint(resumed.last_checkpoint).meta["init_from"]["step"] == 2 * steps
+    # a run from those weights keeps where they came from in turn: the whole chain
+    third = Trainer(tiny_config(tiny_dataset, tmp_path / "grandchild", "train.epochs=1",
+                                f"train.init_from={resumed.last_checkpoint}"), log=lambda s: None).fit()
+    chain = load_checkpoint(third.last_checkpoint).meta["init_from"]
+    assert chain["checkpoint"] == str(resumed.last_checkpoint) and chain["step"] == 2 * steps
+    assert chain["init_from"] == child.meta["init_from"]
     # another model config is refused, naming the entry, before a run directory is made
     wider = tiny_config(tiny_dataset, tmp_path / "third", "model.ffn_dim=128", f"train.init_from={start}")
     with pytest.raises(CheckpointError, match="ffn_dim: 64 there, 128 here"):

@@ -115,3 +115,35 @@ def test_shipped_label_names_shipped_weights_and_their_sub_directories(tmp_path)
     assert shipped_label(general / "order_predictor") == "general/order_predictor"
     assert shipped_label(general.parent) is None  # the folder of all shipped weights is not one of them
     assert shipped_label(tmp_path) is None
+
+
+def _tiny_checkpoint(path, step, init_from=None):
+    cfg = make_model_config("spaformer", {"max_parts": 4, "pointnet_widths": [8], "feature_dim": 8,
+                                          "d_model": 8, "num_layers": 1, "num_heads": 2, "ffn_dim": 16})
+    meta = {"model": model_meta("spaformer", cfg), "epoch": 1, "step": step, "data": {"points_per_part": 16}}
+    if init_from is not None:
+        meta["init_from"] = init_from
+    return save_checkpoint(path, build_model("spaformer", cfg), meta)
+
+
+def test_export_completes_the_init_from_chain_of_runs_that_still_exist(tmp_path):
+    from spaformer.engine.weights import init_lineage, with_lineage
+
+    grand = {"checkpoint": "general/order_predictor", "step": 1000, "data": None}
+    parent = _tiny_checkpoint(tmp_path / "parent", 2000, grand)
+    child = _tiny_checkpoint(tmp_path / "child", 6000, {"checkpoint": str(parent), "step": 2000, "data": None})
+    shipped = json.loads((export_checkpoint(child, tmp_path / "out") / "checkpoint.json").read_text())
+    assert shipped["init_from"] == {"checkpoint": str(parent), "step": 2000, "data": None, "init_from": grand}
+    assert init_lineage(shipped["init_from"], "updates of") == (f"2000 updates of {parent}, after 1000 of "
+                                                                "general/order_predictor")
+    # not followed: a directory whose update count is not the recorded one, a path that is gone,
+    # a shipped name (its weights change when new ones are shipped)
+    for record in ({"checkpoint": str(parent), "step": 1999}, {"checkpoint": str(tmp_path / "gone"), "step": 2000},
+                   grand):
+        meta = {"init_from": dict(record)}
+        assert with_lineage(meta) == meta and "init_from" not in with_lineage(meta)["init_from"]
+    inside = {"init_from": {"checkpoint": str(shipped_checkpoint("general") / "order_predictor"), "step": 1}}
+    assert with_lineage(inside)["init_from"]["checkpoint"] == "general/order_predictor"
+    looped = {"step": 1, "checkpoint": "x"}
+    looped["init_from"] = looped  # a record that contains itself is cut off, not followed forever
+    assert init_lineage(looped).count("1 of x") == 32

@@ -180,7 +180,8 @@ def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict
     """The weights of ``train.init_from`` (a checkpoint, run directory or shipped name) for a run
     whose model is ``model_name`` with ``model_config``, and where they came from (``checkpoint``:
     the shipped name or the directory given, ``step``: the updates they had, ``data``: their
-    training data's content hash).
+    training data's content hash, and ``init_from``: their own record when they were trained on
+    from other weights in turn).
 
     Raises CheckpointError when the checkpoint's model or any of its config entries differs.
     """
@@ -200,6 +201,8 @@ def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict
                                    + "; ".join(differ) + ")")
     source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
               "data": (loaded.meta.get("data") or {}).get("hash")}
+    if isinstance(loaded.meta.get("init_from"), dict):  # they were trained on from others in turn
+        source["init_from"] = loaded.meta["init_from"]
     return loaded.state_dict, source
 
 

@@ -28,6 +28,7 @@ WEIGHTS_DIR = "assets/weights"
 ORDER_PREDICTOR_DIR = "order_predictor"  # a pose checkpoint's order predictor (spaformer.engine.ordering)
 DEFAULT_WEIGHTS = "general"
 # Metadata fields copied as they are; everything else is dropped (history, best, experiment paths).
+MAX_LINEAGE = 32  # init_from records followed at most (a guard against a record that contains itself)
 KEPT_FIELDS = ("format", "version", "model", "epoch", "step", "metrics", "versions", "init_from")
 # Experiment-config entries that are machine-specific paths (dropped from the copied experiment).
 PATH_FIELDS = {("data", "path"), ("train", "out_dir"), ("train", "resume"), ("train", "init_from"),
@@ -157,15 +158,14 @@ class ModelCard:
                  f"  data:    {', '.join(parts) or 'not recorded'}",
                  f"  updates: {self.updates if self.updates is not None else '?'} "
                  f"(epoch {self.epoch if self.epoch is not None else '?'})"
-                 + (f", after {self.init_from.get('step', '?')} updates of {self.init_from.get('checkpoint', '?')}"
-                    if self.init_from else ""),
+                 + (", after " + init_lineage(self.init_from, "updates of") if self.init_from else ""),
                  f"  metrics: {metrics or 'none recorded'}"]
         if self.order_predictor:
             op = self.order_predictor
             done = op.get("init_from") or {}
             scores = op.get("metrics") or {}
             lines.append(f"  order:   order predictor ({op.get('pattern', '?')}), {op.get('updates', '?')} updates"
-                         + (f" after {done.get('step', '?')} of {done.get('checkpoint', '?')}" if done else "")
+                         + (" after " + init_lineage(done) if done else "")
                          + (f"; validation Kendall tau {scores['kendall_tau']:.3f}, exact match "
                             f"{scores['exact_match']:.1f} %" if {"kendall_tau", "exact_match"} <= set(scores) else ""))
         if self.note:
@@ -197,6 +197,43 @@ def _recorded_metrics(meta: dict[str, Any]) -> dict[str, float]:
 def _init_from(meta: dict[str, Any]) -> dict[str, Any] | None:
     """A checkpoint.json's ``init_from`` record (the weights it was trained on from), or None."""
     return meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None
+
+
+def init_lineage(record: dict[str, Any], unit: str = "of") -> str:
+    """The weights a checkpoint was trained on from, and theirs in turn, in words: ``2000 updates of
+    runs/order-ft, after 1000 of general/order_predictor`` (``record``: an ``init_from`` record, the
+    one it came from nested as its own ``init_from``)."""
+    words, seen = [], 0
+    while isinstance(record, dict) and seen < MAX_LINEAGE:
+        words.append(f"{record.get('step', '?')} {unit if not words else 'of'} {record.get('checkpoint', '?')}")
+        record, seen = record.get("init_from"), seen + 1
+    return ", after ".join(words)
+
+
+def with_lineage(meta: dict[str, Any]) -> dict[str, Any]:
+    """``meta`` with its ``init_from`` chain completed where it ends in a checkpoint directory that
+    still exists and has the recorded updates (a run trained before the trainer nested the records:
+    that directory's own ``init_from`` is added), and paths into the shipped weights named as
+    :func:`shipped_label` names them. Shipped weights are not followed (the weights of a name change
+    when new ones are shipped). Returns a new dict; ``meta`` is not changed."""
+    from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
+
+    out = json.loads(json.dumps(meta))
+    record, depth = out.get("init_from"), 0
+    while isinstance(record, dict) and depth < MAX_LINEAGE:
+        label = shipped_label(str(record.get("checkpoint", "")))
+        if label is not None:  # a path into the shipped weights is named as they are
+            record["checkpoint"] = label
+        elif record.get("init_from") is None:
+            path = Path(str(record.get("checkpoint", "")))
+            try:
+                _, parent = read_checkpoint_meta(path) if path.exists() else (None, {})
+            except CheckpointError:
+                parent = {}
+            if parent.get("step") == record.get("step") and isinstance(parent.get("init_from"), dict):
+                record["init_from"] = parent["init_from"]
+        record, depth = record.get("init_from"), depth + 1
+    return out
 
 
 def _order_predictor_card(d: Path) -> dict[str, Any] | None:
@@ -252,6 +289,7 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     from spaformer.engine.checkpoint import read_checkpoint_meta
 
     d, meta = read_checkpoint_meta(src)
+    meta = with_lineage(meta)
     out = Path(dst)
     if out.exists() and not overwrite:
         raise FileExistsError(f"{out}: already exists")
@@ -261,5 +299,6 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     return out
 
 
-__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "list_pretrained", "model_card", "resolve_weights",
-           "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name", "shipped_names"]
+__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "init_lineage", "list_pretrained", "model_card",
+           "resolve_weights", "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name", "shipped_names",
+           "with_lineage"]
