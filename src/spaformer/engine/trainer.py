@@ -185,7 +185,7 @@ def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict
 
     Raises CheckpointError when the checkpoint's model or any of its config entries differs.
     """
-    from spaformer.engine.weights import resolve_weights, shipped_label
+    from spaformer.engine.weights import init_from_record, resolve_weights, shipped_label
 
     loaded = ckpt.load_checkpoint(resolve_weights(spec))
     want = json.loads(json.dumps(ckpt.model_meta(model_name, model_config)))
@@ -201,8 +201,8 @@ def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict
                                    + "; ".join(differ) + ")")
     source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
               "data": (loaded.meta.get("data") or {}).get("hash")}
-    if isinstance(loaded.meta.get("init_from"), dict):  # they were trained on from others in turn
-        source["init_from"] = loaded.meta["init_from"]
+    if init_from_record(loaded.meta) is not None:  # they were trained on from others in turn
+        source["init_from"] = init_from_record(loaded.meta)
     return loaded.state_dict, source
 
 

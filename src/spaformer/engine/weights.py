@@ -186,7 +186,7 @@ def model_card(name: str) -> ModelCard:
                      name=name, path=d, model=str(model.get("name", "?")), model_config=dict(model.get("config", {})),
                      epoch=meta.get("epoch"), updates=meta.get("step"), data=dict(meta.get("data") or {}),
                      metrics=_recorded_metrics(meta), note=meta.get("note"),
-                     versions=dict(meta.get("versions") or {}), init_from=_init_from(meta))
+                     versions=dict(meta.get("versions") or {}), init_from=init_from_record(meta))
 
 
 def _recorded_metrics(meta: dict[str, Any]) -> dict[str, float]:
@@ -194,7 +194,7 @@ def _recorded_metrics(meta: dict[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in (meta.get("metrics") or {}).items() if isinstance(v, (int, float))}
 
 
-def _init_from(meta: dict[str, Any]) -> dict[str, Any] | None:
+def init_from_record(meta: dict[str, Any]) -> dict[str, Any] | None:
     """A checkpoint.json's ``init_from`` record (the weights it was trained on from), or None."""
     return meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None
 
@@ -227,11 +227,11 @@ def with_lineage(meta: dict[str, Any]) -> dict[str, Any]:
         elif record.get("init_from") is None:
             path = Path(str(record.get("checkpoint", "")))
             try:
-                _, parent = read_checkpoint_meta(path) if path.exists() else (None, {})
+                parent = read_checkpoint_meta(path)[1] if path.exists() else {}
             except CheckpointError:
                 parent = {}
-            if parent.get("step") == record.get("step") and isinstance(parent.get("init_from"), dict):
-                record["init_from"] = parent["init_from"]
+            if parent.get("step") == record.get("step") and init_from_record(parent) is not None:
+                record["init_from"] = init_from_record(parent)
         record, depth = record.get("init_from"), depth + 1
     return out
 
@@ -245,7 +245,7 @@ def _order_predictor_card(d: Path) -> dict[str, Any] | None:
     exp = meta.get("experiment") if isinstance(meta.get("experiment"), dict) else {}
     data = exp.get("data") if isinstance(exp.get("data"), dict) else {}
     return {"pattern": data.get("order", "diagonal"), "updates": meta.get("step"),
-            "metrics": _recorded_metrics(meta), "init_from": _init_from(meta)}
+            "metrics": _recorded_metrics(meta), "init_from": init_from_record(meta)}
 
 
 def list_pretrained() -> list[ModelCard]:
@@ -299,6 +299,6 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     return out
 
 
-__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "init_lineage", "list_pretrained", "model_card",
-           "resolve_weights", "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name", "shipped_names",
-           "with_lineage"]
+__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "init_from_record", "init_lineage", "list_pretrained",
+           "model_card", "resolve_weights", "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name",
+           "shipped_names", "with_lineage"]
