@@ -85,12 +85,19 @@ def medoid(predict: Callable[[AssemblyBatch], Tensor], samples: int, points: int
     return run
 
 
+def nearest_in_others(posed: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each point of part ``i`` of one posed shape (``posed`` (P, n, 3)): its distance (n,) to
+    the nearest point of the shape's other parts, and that point (n, 3)."""
+    others = np.concatenate([posed[j] for j in range(len(posed)) if j != i])
+    dist, nearest = cKDTree(others).query(posed[i])
+    return dist, others[nearest]
+
+
 def nearest_gaps(poses: Tensor, points: Tensor) -> np.ndarray:
     """(P,) distance from each part of one shape, posed by ``poses`` (P, 7), to the nearest posed
     point of its other parts (``points`` (P, n, 3) canonical)."""
     posed = apply_pose(poses.float(), points.float()).numpy().astype(np.float64)
-    return np.array([cKDTree(np.concatenate([posed[j] for j in range(len(posed)) if j != i])).query(posed[i])[0].min()
-                     for i in range(len(posed))])
+    return np.array([nearest_in_others(posed, i)[0].min() for i in range(len(posed))])
 
 
 def floating(predict: Callable[[AssemblyBatch], Tensor], gap: float, counts: dict[str, list[int]]) -> Callable:
@@ -122,12 +129,11 @@ def snap(predict: Callable[[AssemblyBatch], Tensor], min_gap: float, keep: float
         for b in range(batch.batch_size):
             s = slice(off[b], off[b + 1])
             posed = apply_pose(pred[s], pts[s]).numpy().astype(np.float64)
-            for i in range(len(posed)):
-                others = np.concatenate([posed[j] for j in range(len(posed)) if j != i])
-                dist, nearest = cKDTree(others).query(posed[i])
+            for i in range(len(posed)):  # in assembly order, each part against the others as moved so far
+                dist, nearest = nearest_in_others(posed, i)
                 k = int(dist.argmin())
                 if dist[k] > min_gap:
-                    step = (others[nearest[k]] - posed[i][k]) * (1 - keep / dist[k])
+                    step = (nearest[k] - posed[i][k]) * (1 - keep / dist[k])
                     posed[i] += step
                     pred[s.start + i, :3] += torch.from_numpy(step).float()
         return pred
