@@ -216,3 +216,19 @@ def test_demo_object_assembles_the_same_whatever_the_file_order():
     np.testing.assert_allclose(b.transforms, a.transforms[perm], atol=1e-5)
     np.testing.assert_allclose(b.part_errors, a.part_errors[perm], atol=1e-7)
     assert [b.names[i] for i in b.order] == [a.names[i] for i in a.order]
+
+
+def test_checkpoint_evaluation_wraps_the_predictor_as_evaluate_does(with_predictor, tmp_path):
+    from spaformer.data.inputs import InputConfig
+    from spaformer.engine.inference import checkpoint_evaluation
+
+    predicted = checkpoint_evaluation(with_predictor, "predicted")
+    assert isinstance(predicted.predict, OrderedPredictor) and predicted.order == "diagonal"
+    assert predicted.inputs == InputConfig() and predicted.info["checkpoint"] == str(with_predictor)
+    gt = checkpoint_evaluation(with_predictor)  # no mode: the training pattern from the ground truth
+    assert not isinstance(gt.predict, OrderedPredictor) and gt.order == "diagonal"
+    assert checkpoint_evaluation(with_predictor, "top_to_bottom").order == "top_to_bottom"
+    subset = checkpoint_evaluation(_pose_ckpt(tmp_path / "subset", inputs={"points": 16}), "input")
+    assert subset.inputs.points == 16 and isinstance(subset.predict, OrderedPredictor)
+    with pytest.raises(ValueError, match="order-search"):
+        checkpoint_evaluation(with_predictor, "input", search=2)

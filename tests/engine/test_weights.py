@@ -147,3 +147,17 @@ def test_export_completes_the_init_from_chain_of_runs_that_still_exist(tmp_path)
     looped = {"step": 1, "checkpoint": "x"}
     looped["init_from"] = looped  # a record that contains itself is cut off, not followed forever
     assert init_lineage(looped).count("1 of x") == 32
+
+
+def test_export_over_the_weights_it_was_trained_from_names_them_as_replaced(tmp_path):
+    old = export_checkpoint(_tiny_checkpoint(tmp_path / "old", 6500, {"checkpoint": "x", "step": 3}),
+                            tmp_path / "shipped")
+    run = _tiny_checkpoint(tmp_path / "run", 2000, {"checkpoint": str(old), "step": 6500, "data": None})
+    other = _tiny_checkpoint(tmp_path / "other", 10, {"checkpoint": str(old), "step": 99, "data": None})
+    meta = json.loads((export_checkpoint(run, old, overwrite=True) / "checkpoint.json").read_text())
+    # the name now means the new weights: the record says so and keeps what the old ones came from
+    assert meta["init_from"] == {"checkpoint": f"{old} (the weights these replaced)", "step": 6500, "data": None,
+                                 "init_from": {"checkpoint": "x", "step": 3}}
+    # another update count is not the replaced weights: left as recorded
+    meta = json.loads((export_checkpoint(other, old, overwrite=True) / "checkpoint.json").read_text())
+    assert meta["init_from"] == {"checkpoint": str(old), "step": 99, "data": None}

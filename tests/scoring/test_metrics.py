@@ -370,3 +370,18 @@ def test_summary_reports_the_symmetric_rotation_error(hm):
     assert out["PA"] == 100.0
     assert out["rot_err_deg"] == pytest.approx(180.0, abs=1e-3)
     assert out["rot_err_sym_deg"] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_translation_spread_by_hand():
+    from spaformer.scoring.metrics import translation_spread
+
+    gt = torch.tensor([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, 3.0, 0.0]])
+    # x drawn to half its spread about the centroid (x* - 1 = -1, 1, 0 -> -0.5, 0.5, 0), y kept
+    pred = torch.tensor([[0.5, 0.0, 0.0], [1.5, 0.0, 0.0], [1.0, 3.0, 0.0]])
+    out = translation_spread(pred, gt)
+    # all three axes: (x 0.5 + y 6) / (x 2 + y 6), y about its mean 1 being -1, -1, 2 in both
+    assert out[0] == pytest.approx((6.5 / 8.0) ** 0.5) and out[1] == pytest.approx(0.5)
+    assert out[2] == pytest.approx(1.0) and torch.isnan(out[3])  # every part level on z: undefined
+    # which part is which does not matter; a rigid shift does not either
+    assert torch.allclose(translation_spread(pred[[2, 0, 1]] + 5.0, gt), out, equal_nan=True)
+    assert torch.isnan(translation_spread(pred[:1], gt[:1])).all()

@@ -6,7 +6,9 @@ Scores three predictions of the model with the benchmark protocol of ``spaformer
 (matching within groups, part chamfer < 0.01): its own poses; its rotations with the ground-truth
 translations ("rotation right"); the ground-truth rotations with its translations ("translation
 right"). A part counted in both hybrids but not in the model's own row fails only because of the
-combination. Prints one Markdown row per prediction (PA overall and per category).
+combination. Prints one Markdown row per prediction (PA overall and per category), then how far
+the model's part positions spread compared with the ground truth's
+(:func:`spaformer.scoring.metrics.translation_spread`, median and quartiles over the shapes).
 """
 
 from __future__ import annotations
@@ -17,13 +19,11 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from spaformer.cli.options import DEFAULT_ORDER
 from spaformer.data.batch import AssemblyBatch
-from spaformer.data.inputs import InputConfig
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
-from spaformer.engine.inference import checkpoint_predictor
-from spaformer.engine.ordering import evaluation_order
+from spaformer.engine.inference import checkpoint_evaluation
+from spaformer.scoring.metrics import translation_spread
 
 
 def hybrid(predict: Callable[[AssemblyBatch], Tensor], keep: str) -> Callable[[AssemblyBatch], Tensor]:
@@ -38,6 +38,20 @@ def hybrid(predict: Callable[[AssemblyBatch], Tensor], keep: str) -> Callable[[A
     return run
 
 
+def recording_spread(predict: Callable[[AssemblyBatch], Tensor], spreads: list[Tensor]) -> Callable:
+    """``predict``, appending each shape's :func:`translation_spread` (4,) to ``spreads``."""
+
+    def run(batch: AssemblyBatch) -> Tensor:
+        pred = predict(batch)
+        off = batch.part_offsets.tolist()
+        for b in range(batch.batch_size):
+            s = slice(off[b], off[b + 1])
+            spreads.append(translation_spread(pred[s, :3].detach().float().cpu(), batch.poses[s, :3].float().cpu()))
+        return pred
+
+    return run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
@@ -45,20 +59,24 @@ def main() -> None:
     ap.add_argument("--split", default="test")
     ap.add_argument("--order", default="diagonal", help="an evaluate --order mode (default: diagonal)")
     args = ap.parse_args()
-    predict, info = checkpoint_predictor(args.checkpoint, "cpu")
-    store = open_dataset(args.dataset)
-    predict, order, _ = evaluation_order(predict, args.order, None, pattern=info.get("order") or DEFAULT_ORDER,
-                                         checkpoint=info.get("checkpoint"))
-    rows = {"model": predict, "rotation right (GT translation)": hybrid(predict, "rotation"),
+    setup = checkpoint_evaluation(args.checkpoint, args.order)
+    store, predict = open_dataset(args.dataset), setup.predict
+    spreads: list[Tensor] = []
+    rows = {"model": recording_spread(predict, spreads), "rotation right (GT translation)": hybrid(predict, "rotation"),
             "translation right (GT rotation)": hybrid(predict, "translation")}
-    summaries = {name: evaluate_dataset(p, store, args.split, order, progress=False,
-                                        inputs=InputConfig(**info["inputs"])).summary for name, p in rows.items()}
+    summaries = {name: evaluate_dataset(p, store, args.split, setup.order, progress=False,
+                                        inputs=setup.inputs).summary for name, p in rows.items()}
     cats = sorted(next(iter(summaries.values()))["per_category"])
     print("| poses | PA % | " + " | ".join(cats) + " |")
     print("|---|---:|" + "---:|" * len(cats))
     for name, s in summaries.items():
         per = s["per_category"]
         print(f"| {name} | {s['overall']['PA']:.2f} | " + " | ".join(f"{per[c]['PA']:.1f}" for c in cats) + " |")
+    table = torch.stack(spreads)
+    q = [torch.nanquantile(table[:, k], torch.tensor([0.25, 0.5, 0.75])).tolist() for k in range(4)]
+    print(f"\nspread of the model's part positions / the ground truth's ({len(spreads)} shapes, median "
+          f"(quartiles)): {q[0][1]:.3f} ({q[0][0]:.3f}-{q[0][2]:.3f}); x {q[1][1]:.3f}, y (up) {q[2][1]:.3f}, "
+          f"z {q[3][1]:.3f}")
 
 
 if __name__ == "__main__":

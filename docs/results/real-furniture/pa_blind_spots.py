@@ -18,17 +18,17 @@ import sys
 import numpy as np
 import torch
 
-from spaformer.data.inputs import InputConfig
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
-from spaformer.engine.inference import checkpoint_predictor
+from spaformer.engine.inference import checkpoint_evaluation
 from spaformer.scoring.metrics import PA_THRESHOLD, symmetric_rotation_error_deg
 
 
 def correct_part_rotations(checkpoint: str, data: str, split: str, order: str) -> list[dict]:
     """One row per part of ``split``: its shape, part chamfer, symmetric rotation error (degrees),
     largest canonical extent (normalised shape units) and whether PA counts it correct."""
-    predict, info = checkpoint_predictor(checkpoint, device="cpu")
+    setup = checkpoint_evaluation(checkpoint, order)
+    predict = setup.predict
     seen: list[tuple] = []
 
     def recording(batch):
@@ -36,8 +36,8 @@ def correct_part_rotations(checkpoint: str, data: str, split: str, order: str) -
         seen.append((batch, pred.detach().float().cpu()))
         return pred
 
-    report = evaluate_dataset(recording, open_dataset(data), split, order, progress=False,
-                              inputs=InputConfig(**info["inputs"]))
+    report = evaluate_dataset(recording, open_dataset(data), split, setup.order, progress=False,
+                              inputs=setup.inputs)
     records = iter(report.records)
     rows = []
     for batch, pred in seen:

@@ -1,7 +1,7 @@
-"""Two model-free test-time fixes of a model's poses, scored by the protocol of ``spaformer evaluate``.
+"""Three model-free test-time fixes of a model's poses, scored by the protocol of ``spaformer evaluate``.
 
     python docs/results/real-furniture/post_process.py CHECKPOINT DATASET [--split val] [--order diagonal]
-        [--samples 4,8] [--snap 0.01:0.004]
+        [--samples 4,8] [--snap 0.01:0.004] [--spread 1.05,1.1,1.15]
 
 Rows printed (Markdown, PA / CA / SR overall):
 
@@ -14,7 +14,10 @@ Rows printed (Markdown, PA / CA / SR overall):
   distances), so the parts of a shape stay from one assembly;
 - ``snap G:D``: the model's poses with every part whose nearest point of the other parts is
   farther than ``G`` (normalised units) moved, in assembly order, straight towards that point
-  until it is ``D`` away (one pass; rotations unchanged).
+  until it is ``D`` away (one pass; rotations unchanged);
+- ``spread xS``: the model's part positions moved S times as far from their shape's predicted
+  centroid (rotations unchanged): predicted layouts are drawn together on the real objects
+  (``error_split.py`` prints the spread), so a fixed factor is the simplest correction.
 
 Then the share of parts farther than the first ``G`` from every other part of their shape, in the
 model's poses and in the ground truth's.
@@ -34,13 +37,11 @@ import torch
 from scipy.spatial import cKDTree
 from torch import Tensor
 
-from spaformer.cli.options import DEFAULT_ORDER
 from spaformer.data.batch import AssemblyBatch
-from spaformer.data.inputs import InputConfig
+from spaformer.data.inputs import point_subset
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
-from spaformer.engine.inference import checkpoint_predictor
-from spaformer.engine.ordering import evaluation_order
+from spaformer.engine.inference import checkpoint_evaluation
 from spaformer.geometry.rotation import apply_pose
 
 EVERY_NTH_POINT = 4  # the posed points compared between runs and searched for gaps (speed only)
@@ -49,12 +50,13 @@ EVERY_NTH_POINT = 4  # the posed points compared between runs and searched for g
 def subset_runs(predict: Callable[[AssemblyBatch], Tensor], batch: AssemblyBatch, samples: int,
                 points: int, seed: int = 0) -> Tensor:
     """Poses (K, T, 7) of ``samples`` runs: the batch as given, then K-1 fresh random subsets of
-    ``points`` of each part's stored points (``batch.points`` (T, N, 3))."""
-    g = torch.Generator().manual_seed(seed)
+    ``points`` of each part's stored points (``batch.points`` (T, N, 3)), drawn as the model's
+    inputs are (:func:`spaformer.data.inputs.point_subset`)."""
+    rng = np.random.default_rng(seed)
     runs = [predict(batch).float()]
     t, n, _ = batch.points.shape
     for _ in range(samples - 1):
-        idx = torch.argsort(torch.rand(t, n, generator=g), dim=1)[:, :points]
+        idx = torch.from_numpy(point_subset(t, n, points, rng))
         chosen = torch.gather(batch.points, 1, idx[..., None].expand(-1, -1, 3))
         runs.append(predict(dataclasses.replace(batch, input_points=chosen)).float())
     return torch.stack(runs)
@@ -141,6 +143,21 @@ def snap(predict: Callable[[AssemblyBatch], Tensor], min_gap: float, keep: float
     return run
 
 
+def spread(predict: Callable[[AssemblyBatch], Tensor], factor: float) -> Callable:
+    """A predictor moving every part ``factor`` times as far from its shape's predicted centroid."""
+
+    def run(batch: AssemblyBatch) -> Tensor:
+        pred = predict(batch).float().clone()
+        off = batch.part_offsets.tolist()
+        for b in range(batch.batch_size):
+            t = pred[off[b]:off[b + 1], :3]
+            centre = t.mean(0)
+            pred[off[b]:off[b + 1], :3] = centre + factor * (t - centre)
+        return pred
+
+    return run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
@@ -149,15 +166,14 @@ def main() -> None:
     ap.add_argument("--order", default="diagonal", help="an evaluate --order mode (default: diagonal)")
     ap.add_argument("--samples", default="4,8", help="comma-separated K of the subset medoids")
     ap.add_argument("--snap", default="0.01:0.004", help="comma-separated GAP:DISTANCE of the snap rows")
+    ap.add_argument("--spread", default="1.05,1.1,1.15", help="comma-separated factors S of the spread rows")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    predict, info = checkpoint_predictor(args.checkpoint, "cpu")
-    inputs = InputConfig(**info["inputs"])
+    setup = checkpoint_evaluation(args.checkpoint, args.order)
+    predict, order, inputs = setup.predict, setup.order, setup.inputs
     if inputs.points is None:
         raise SystemExit(f"{args.checkpoint}: its model reads every stored point; there are no subsets to draw")
     store = open_dataset(args.dataset)
-    predict, order, _ = evaluation_order(predict, args.order, None, pattern=info.get("order") or DEFAULT_ORDER,
-                                         checkpoint=info.get("checkpoint"))
     counts = {"model": [0, 0], "ground truth": [0, 0]}
     first_gap = float(args.snap.split(":")[0]) if args.snap else 0.01
     rows: dict[str, Callable] = {"model": floating(predict, first_gap, counts)}
@@ -167,6 +183,8 @@ def main() -> None:
     for spec in (v for v in args.snap.split(",") if v):
         gap, keep = (float(x) for x in spec.split(":"))
         rows[f"snap {spec}"] = snap(predict, gap, keep)
+    for factor in (float(v) for v in args.spread.split(",") if v):
+        rows[f"spread x{factor:g}"] = spread(predict, factor)
     print(f"{args.dataset} --split {args.split} --order {args.order}\n")
     print("| poses | PA % | CA % | SR % |\n|---|---:|---:|---:|")
     for name, p in rows.items():

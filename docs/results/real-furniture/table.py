@@ -3,7 +3,8 @@
     python docs/results/real-furniture/table.py LABEL=EVAL_DIR...
 
 One row per report in the overall table (updates of the evaluated checkpoint when it records
-them, PA, CA, SR, SCD (the report's x1e3 units), PA for <=10 and >10 parts), then PA per category.
+them, after those of the weights it was trained on from: ``6,500 + 2,000``; PA, CA, SR, SCD (the
+report's x1e3 units), PA for <=10 and >10 parts), then PA per category.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import sys
 from pathlib import Path
 
 from spaformer.engine.checkpoint import CheckpointError
-from spaformer.engine.weights import resolve_weights
+from spaformer.engine.weights import MAX_LINEAGE, init_from_record, resolve_weights
 
 
 def _updates(predictor: str) -> str:
@@ -23,8 +24,13 @@ def _updates(predictor: str) -> str:
         return "–"
     if not meta.is_file():  # a run directory: the report does not say which checkpoint
         return "–"
-    step = json.loads(meta.read_text()).get("step")
-    return f"{step:,}" if isinstance(step, int) else "–"
+    steps, record = [], json.loads(meta.read_text())
+    while isinstance(record, dict) and len(steps) < MAX_LINEAGE:  # these weights, then those they came from
+        steps.append(record.get("step"))
+        record = init_from_record(record)
+    if not all(isinstance(s, int) for s in steps):
+        return "–"
+    return " + ".join(f"{s:,}" for s in reversed(steps))  # oldest first: 6,500 + 2,000
 
 
 def main(specs: list[str]) -> None:

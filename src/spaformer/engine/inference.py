@@ -51,3 +51,28 @@ def checkpoint_predictor(path: str | os.PathLike, device: str = "auto") -> tuple
         "inputs": dataclasses.asdict(checkpoint_inputs(ck.meta, ck.path)),  # InputConfig(**info["inputs"])
     }
     return make_predictor(model, dev), info
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationSetup:
+    """What ``spaformer evaluate CHECKPOINT DATASET --order MODE`` scores with: the predictor (wrapped
+    to assemble in the mode's order), the dataset order pattern the batches come in, how the model
+    reads its parts, and :func:`checkpoint_predictor`'s ``info``."""
+
+    predict: Callable
+    order: str
+    inputs: InputConfig
+    info: dict[str, Any]
+
+
+def checkpoint_evaluation(path: str | os.PathLike, order: str | None = None, device: str = "cpu",
+                          search: int = 1) -> EvaluationSetup:
+    """A checkpoint as ``evaluate`` uses it with ``--order MODE`` (None: the model's training
+    pattern from the ground truth) and ``--order-search K``, for scripts that score it their own way."""
+    from spaformer.data.orders import DEFAULT_ORDER
+    from spaformer.engine.ordering import evaluation_order
+
+    predict, info = checkpoint_predictor(path, device)
+    predict, dataset_order, _ = evaluation_order(predict, order, None, pattern=info.get("order") or DEFAULT_ORDER,
+                                                 checkpoint=info.get("checkpoint"), device=device, search=search)
+    return EvaluationSetup(predict, dataset_order, InputConfig(**info["inputs"]), info)

@@ -283,6 +283,33 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
     return out
 
 
+def _name_replaced_weights(meta: dict[str, Any], dst: Path) -> dict[str, Any]:
+    """``meta`` with the record of its ``init_from`` chain that names the weights at ``dst`` with
+    their update count (the weights these replace, e.g. ``general`` trained on and shipped again as
+    ``general``) named ``<name> (the weights these replaced)`` and completed with the replaced
+    weights' own ``init_from``: after the export the name means the new weights, so the chain must
+    not point at itself. Returns a new dict; ``meta`` is not changed."""
+    from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
+
+    try:
+        replaced = read_checkpoint_meta(dst)[1] if (dst / "checkpoint.json").is_file() else None
+    except CheckpointError:
+        replaced = None
+    if replaced is None:
+        return meta
+    names = {str(dst), dst.resolve().as_posix(), shipped_label(dst)} - {None}
+    out = json.loads(json.dumps(meta))
+    record, depth = out.get("init_from"), 0
+    while isinstance(record, dict) and depth < MAX_LINEAGE:
+        if str(record.get("checkpoint")) in names and replaced.get("step") == record.get("step"):
+            record["checkpoint"] = f"{shipped_label(dst) or dst} (the weights these replaced)"
+            if record.get("init_from") is None and init_from_record(replaced) is not None:
+                record["init_from"] = init_from_record(replaced)
+            break
+        record, depth = record.get("init_from"), depth + 1
+    return out
+
+
 def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str | None = None,
                       overwrite: bool = False) -> Path:
     """Copy a trained checkpoint's weights and its :func:`shipped_meta` into ``dst`` (a new directory)."""
@@ -293,6 +320,7 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     out = Path(dst)
     if out.exists() and not overwrite:
         raise FileExistsError(f"{out}: already exists")
+    meta = _name_replaced_weights(meta, out)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(d / "model.safetensors", out / "model.safetensors")
     (out / "checkpoint.json").write_text(json.dumps(shipped_meta(meta, note), indent=1, sort_keys=True) + "\n")

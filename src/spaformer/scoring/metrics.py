@@ -164,6 +164,19 @@ def translation_error(pred_t: Tensor, gt_t: Tensor) -> Tensor:
     return (pred_t - gt_t).norm(dim=-1)
 
 
+def translation_spread(pred_t: Tensor, gt_t: Tensor) -> Tensor:
+    """How far one shape's predicted part positions spread compared with its ground truth's.
+    (P, 3) x (P, 3) -> (4,): ``[all, x, y, z]``, each ``sqrt(sum |t - mean t|^2 / sum |t* - mean t*|^2)``
+    over the P parts (all three axes, then each alone; y is up). 1 is the ground truth's spread, less
+    is a layout drawn together; it does not depend on which part is which (identical parts may be
+    swapped). NaN where the ground truth does not spread (one part, or all parts level on an axis).
+    """
+    pc, gc = pred_t - pred_t.mean(0), gt_t - gt_t.mean(0)
+    num = torch.cat([(pc**2).sum().reshape(1), (pc**2).sum(0)])
+    den = torch.cat([(gc**2).sum().reshape(1), (gc**2).sum(0)])
+    return torch.where(den > 1e-12, (num / den.clamp_min(1e-12)).sqrt(), torch.full_like(den, float("nan")))
+
+
 def reflected_copies(points: Tensor, sym: Tensor) -> Tensor:
     """The 8 sign-flipped copies of canonical points allowed by per-axis mirror flags.
 
