@@ -153,11 +153,14 @@ def test_export_over_the_weights_it_was_trained_from_names_them_as_replaced(tmp_
     old = export_checkpoint(_tiny_checkpoint(tmp_path / "old", 6500, {"checkpoint": "x", "step": 3}),
                             tmp_path / "shipped")
     run = _tiny_checkpoint(tmp_path / "run", 2000, {"checkpoint": str(old), "step": 6500, "data": None})
-    other = _tiny_checkpoint(tmp_path / "other", 10, {"checkpoint": str(old), "step": 99, "data": None})
     meta = json.loads((export_checkpoint(run, old, overwrite=True) / "checkpoint.json").read_text())
     # the name now means the new weights: the record says so and keeps what the old ones came from
-    assert meta["init_from"] == {"checkpoint": f"{old} (the weights these replaced)", "step": 6500, "data": None,
+    assert meta["init_from"] == {"checkpoint": f"{old} (as shipped before these)", "step": 6500, "data": None,
                                  "init_from": {"checkpoint": "x", "step": 3}}
-    # another update count is not the replaced weights: left as recorded
-    meta = json.loads((export_checkpoint(other, old, overwrite=True) / "checkpoint.json").read_text())
-    assert meta["init_from"] == {"checkpoint": str(old), "step": 99, "data": None}
+    # two exports on: the run trained from the first is trained on again and shipped under the same
+    # name; the first weights, deeper in the chain, are named as shipped before too, not followed
+    again = _tiny_checkpoint(tmp_path / "again", 3000, {"checkpoint": str(run), "step": 2000, "data": None})
+    meta = json.loads((export_checkpoint(again, old, overwrite=True) / "checkpoint.json").read_text())
+    assert meta["init_from"] == {"checkpoint": str(run), "step": 2000, "data": None,
+                                 "init_from": {"checkpoint": f"{old} (as shipped before these)", "step": 6500,
+                                               "data": None}}

@@ -284,11 +284,11 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
 
 
 def _name_replaced_weights(meta: dict[str, Any], dst: Path) -> dict[str, Any]:
-    """``meta`` with the record of its ``init_from`` chain that names the weights at ``dst`` with
-    their update count (the weights these replace, e.g. ``general`` trained on and shipped again as
-    ``general``) named ``<name> (the weights these replaced)`` and completed with the replaced
-    weights' own ``init_from``: after the export the name means the new weights, so the chain must
-    not point at itself. Returns a new dict; ``meta`` is not changed."""
+    """``meta`` with every record of its ``init_from`` chain that names the weights at ``dst`` (which
+    these replace, e.g. ``general`` trained on and shipped again as ``general``) named ``<name> (as
+    shipped before these)``: after the export the name means the new weights, so the chain must not
+    point at them. The record with the replaced weights' update count is completed with their own
+    ``init_from``. Returns a new dict; ``meta`` is not changed."""
     from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
 
     try:
@@ -301,11 +301,11 @@ def _name_replaced_weights(meta: dict[str, Any], dst: Path) -> dict[str, Any]:
     out = json.loads(json.dumps(meta))
     record, depth = out.get("init_from"), 0
     while isinstance(record, dict) and depth < MAX_LINEAGE:
-        if str(record.get("checkpoint")) in names and replaced.get("step") == record.get("step"):
-            record["checkpoint"] = f"{shipped_label(dst) or dst} (the weights these replaced)"
-            if record.get("init_from") is None and init_from_record(replaced) is not None:
+        if str(record.get("checkpoint")) in names:
+            record["checkpoint"] = f"{shipped_label(dst) or dst} (as shipped before these)"
+            if (record.get("init_from") is None and replaced.get("step") == record.get("step")
+                    and init_from_record(replaced) is not None):
                 record["init_from"] = init_from_record(replaced)
-            break
         record, depth = record.get("init_from"), depth + 1
     return out
 
