@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from spaformer.engine.checkpoint import CheckpointError
-from spaformer.engine.weights import MAX_LINEAGE, init_from_record, resolve_weights
+from spaformer.engine.weights import lineage_records, resolve_weights
 
 
 def _updates(predictor: str) -> str:
@@ -24,10 +24,8 @@ def _updates(predictor: str) -> str:
         return "–"
     if not meta.is_file():  # a run directory: the report does not say which checkpoint
         return "–"
-    steps, record = [], json.loads(meta.read_text())
-    while isinstance(record, dict) and len(steps) < MAX_LINEAGE:  # these weights, then those they came from
-        steps.append(record.get("step"))
-        record = init_from_record(record)
+    # these weights, then those they came from
+    steps = [record.get("step") for record in lineage_records(json.loads(meta.read_text()))]
     if not all(isinstance(s, int) for s in steps):
         return "–"
     return " + ".join(f"{s:,}" for s in reversed(steps))  # oldest first: 6,500 + 2,000

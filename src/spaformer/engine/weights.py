@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -199,15 +200,33 @@ def init_from_record(meta: dict[str, Any]) -> dict[str, Any] | None:
     return meta.get("init_from") if isinstance(meta.get("init_from"), dict) else None
 
 
+def lineage_records(record: Any) -> Iterator[dict[str, Any]]:
+    """``record`` (an ``init_from`` record, or a checkpoint.json), then the ``init_from`` it nests,
+    and so on: at most :data:`MAX_LINEAGE` (a record that contains itself is cut off). A record's
+    ``init_from`` is read when the next one is asked for, so a caller may complete it on the way."""
+    seen = 0
+    while isinstance(record, dict) and seen < MAX_LINEAGE:
+        yield record
+        record, seen = record.get("init_from"), seen + 1
+
+
+def _meta_at(path: Path) -> dict[str, Any] | None:
+    """The checkpoint.json at ``path`` (a checkpoint directory or the file), or None when there is
+    none or it cannot be read."""
+    from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
+
+    try:
+        return read_checkpoint_meta(path)[1] if path.exists() else None
+    except CheckpointError:
+        return None
+
+
 def init_lineage(record: dict[str, Any], unit: str = "of") -> str:
     """The weights a checkpoint was trained on from, and theirs in turn, in words: ``2000 updates of
     runs/order-ft, after 1000 of general/order_predictor`` (``record``: an ``init_from`` record, the
     one it came from nested as its own ``init_from``)."""
-    words, seen = [], 0
-    while isinstance(record, dict) and seen < MAX_LINEAGE:
-        words.append(f"{record.get('step', '?')} {unit if not words else 'of'} {record.get('checkpoint', '?')}")
-        record, seen = record.get("init_from"), seen + 1
-    return ", after ".join(words)
+    return ", after ".join(f"{r.get('step', '?')} {unit if k == 0 else 'of'} {r.get('checkpoint', '?')}"
+                           for k, r in enumerate(lineage_records(record)))
 
 
 def with_lineage(meta: dict[str, Any]) -> dict[str, Any]:
@@ -216,23 +235,15 @@ def with_lineage(meta: dict[str, Any]) -> dict[str, Any]:
     that directory's own ``init_from`` is added), and paths into the shipped weights named as
     :func:`shipped_label` names them. Shipped weights are not followed (the weights of a name change
     when new ones are shipped). Returns a new dict; ``meta`` is not changed."""
-    from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
-
     out = json.loads(json.dumps(meta))
-    record, depth = out.get("init_from"), 0
-    while isinstance(record, dict) and depth < MAX_LINEAGE:
+    for record in lineage_records(out.get("init_from")):
         label = shipped_label(str(record.get("checkpoint", "")))
         if label is not None:  # a path into the shipped weights is named as they are
             record["checkpoint"] = label
         elif record.get("init_from") is None:
-            path = Path(str(record.get("checkpoint", "")))
-            try:
-                parent = read_checkpoint_meta(path)[1] if path.exists() else {}
-            except CheckpointError:
-                parent = {}
+            parent = _meta_at(Path(str(record.get("checkpoint", "")))) or {}
             if parent.get("step") == record.get("step") and init_from_record(parent) is not None:
                 record["init_from"] = init_from_record(parent)
-        record, depth = record.get("init_from"), depth + 1
     return out
 
 
@@ -289,24 +300,17 @@ def _name_replaced_weights(meta: dict[str, Any], dst: Path) -> dict[str, Any]:
     shipped before these)``: after the export the name means the new weights, so the chain must not
     point at them. The record with the replaced weights' update count is completed with their own
     ``init_from``. Returns a new dict; ``meta`` is not changed."""
-    from spaformer.engine.checkpoint import CheckpointError, read_checkpoint_meta
-
-    try:
-        replaced = read_checkpoint_meta(dst)[1] if (dst / "checkpoint.json").is_file() else None
-    except CheckpointError:
-        replaced = None
+    replaced = _meta_at(dst / "checkpoint.json")
     if replaced is None:
         return meta
     names = {str(dst), dst.resolve().as_posix(), shipped_label(dst)} - {None}
     out = json.loads(json.dumps(meta))
-    record, depth = out.get("init_from"), 0
-    while isinstance(record, dict) and depth < MAX_LINEAGE:
+    for record in lineage_records(out.get("init_from")):
         if str(record.get("checkpoint")) in names:
             record["checkpoint"] = f"{shipped_label(dst) or dst} (as shipped before these)"
             if (record.get("init_from") is None and replaced.get("step") == record.get("step")
                     and init_from_record(replaced) is not None):
                 record["init_from"] = init_from_record(replaced)
-        record, depth = record.get("init_from"), depth + 1
     return out
 
 
@@ -327,6 +331,6 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, note: str 
     return out
 
 
-__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "init_from_record", "init_lineage", "list_pretrained",
-           "model_card", "resolve_weights", "shipped_checkpoint", "shipped_label", "shipped_meta", "shipped_name",
-           "shipped_names", "with_lineage"]
+__all__ = ["DEFAULT_WEIGHTS", "ModelCard", "export_checkpoint", "init_from_record", "init_lineage", "lineage_records",
+           "list_pretrained", "model_card", "resolve_weights", "shipped_checkpoint", "shipped_label", "shipped_meta",
+           "shipped_name", "shipped_names", "with_lineage"]
