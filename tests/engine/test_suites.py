@@ -326,3 +326,25 @@ def test_a_failed_run_is_reported_and_the_suite_goes_on(tiny_dataset, tmp_path, 
                          overrides=[f"data.path={tiny_dataset}", *COMMON], log=lines.append)
     assert [o.status for o in outcomes] == ["failed"] * 4
     assert lines[3].startswith("[4/4] glob seed 1: FAILED after ") and lines[3].endswith("nan in glob")
+
+
+def test_curve_of_a_run_scored_per_category_says_it_is_its_whole_validation_split(tmp_path, monkeypatch):
+    """The multi-task model's cell is one category of its training set, but its curve is over every
+    validation shape: its line in a category's panel must say so; a per-column run's line is its label."""
+    from spaformer.engine import suite_report
+
+    multi = get_suite("multitask-vs-specific-quick")
+    table = multi.tables[0]
+    curve = {"finished": True, "train": {"curve": [[50, 1.0], [100, 2.0]]}, "test": None}
+    results = {"tables": {table.key: {"columns": ["Bag"]}},
+               "runs": {r.name: {"seeds": {"0": curve}} for r in multi.runs}}
+    legends = {}
+
+    def keep(fig, path):
+        legends.update({ax.get_title(): [t.get_text() for t in ax.get_legend().get_texts()]
+                        for ax in fig.axes if ax.get_legend()})
+        return path
+
+    monkeypatch.setattr(suite_report, "_save", keep)
+    suite_report._curves_chart(table, multi, results, tmp_path / "c.png")
+    assert legends == {"Bag": ["multitask (its whole validation split)", "specific"]}

@@ -202,23 +202,27 @@ def run(args: argparse.Namespace) -> int:
         check_report_dir(Path(args.out), args.overwrite)
     info: dict[str, Any] = {}
     if args.predictor is not None:
+        from spaformer.engine.ordering import evaluation_order
+
         store = open_dataset(paths[0])
-        order = args.order if args.order in ORDER_PATTERNS else DEFAULT_ORDER
-        predict = (_mean_pose(args, store, order) if args.predictor.strip() == "mean-pose"
-                   else parse_predictor(args.predictor, store, order, args.seed))
+        pattern = args.order if args.order in ORDER_PATTERNS else DEFAULT_ORDER
+        predict = (_mean_pose(args, store, pattern) if args.predictor.strip() == "mean-pose"
+                   else parse_predictor(args.predictor, store, pattern, args.seed))
+        predict, order, ordered = evaluation_order(predict, args.order, args.order_file, pattern=pattern,
+                                                   search=args.order_search)
         name, out = args.predictor, args.out
     else:
-        from spaformer.engine.inference import checkpoint_predictor
+        from spaformer.engine.inference import checkpoint_evaluation
         from spaformer.engine.reports import default_report_dir
 
         ckpt = paths[0]
-        predict, info = checkpoint_predictor(ckpt, args.device)
+        setup = checkpoint_evaluation(ckpt, args.order, args.device, args.order_search, args.order_file)
+        predict, order, ordered, info = setup.predict, setup.order, setup.ordered, setup.info
         data = paths[1] if len(paths) == 2 else info.get("data_path")
         if not data:
             what = f"shipped weights {info['shipped']!r}" if info.get("shipped") else f"checkpoint {ckpt}"
             raise ValueError(f"{what} does not record its dataset; give DATASET (spaformer evaluate {ckpt} DATASET)")
         store = open_dataset(data)
-        order = info.get("order") or DEFAULT_ORDER
         name, out = str(ckpt), args.out or default_report_dir(info, args.split)
         if not args.out:
             check_report_dir(Path(out), args.overwrite)
@@ -226,11 +230,6 @@ def run(args: argparse.Namespace) -> int:
         from spaformer.data.store import check_output_not_over_inputs
 
         check_output_not_over_inputs(Path(out), [store.root, info.get("checkpoint")], "--out")
-    from spaformer.engine.ordering import evaluation_order
-
-    predict, order, ordered = evaluation_order(predict, args.order, args.order_file, pattern=order,
-                                               checkpoint=info.get("checkpoint"), device=args.device,
-                                               search=args.order_search)
     recorder = PoseRecorder(predict) if args.save_poses else None
     num_parts = None
     if args.min_parts is not None or args.max_parts is not None:

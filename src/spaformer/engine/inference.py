@@ -57,22 +57,27 @@ def checkpoint_predictor(path: str | os.PathLike, device: str = "auto") -> tuple
 class EvaluationSetup:
     """What ``spaformer evaluate CHECKPOINT DATASET --order MODE`` scores with: the predictor (wrapped
     to assemble in the mode's order), the dataset order pattern the batches come in, how the model
-    reads its parts, and :func:`checkpoint_predictor`'s ``info``."""
+    reads its parts, :func:`checkpoint_predictor`'s ``info``, and the order wrapper that gathers
+    Kendall tau / exact match (None in a ground-truth pattern; it is ``predict`` otherwise)."""
 
     predict: Callable
     order: str
     inputs: InputConfig
     info: dict[str, Any]
+    ordered: Any = None  # engine.ordering.OrderedPredictor | None
 
 
 def checkpoint_evaluation(path: str | os.PathLike, order: str | None = None, device: str = "cpu",
-                          search: int = 1) -> EvaluationSetup:
-    """A checkpoint as ``evaluate`` uses it with ``--order MODE`` (None: the model's training
-    pattern from the ground truth) and ``--order-search K``, for scripts that score it their own way."""
+                          search: int = 1, order_file: str | os.PathLike | None = None) -> EvaluationSetup:
+    """A checkpoint as ``spaformer evaluate`` uses it with ``--order MODE`` (None: the model's
+    training pattern from the ground truth), ``--order-search K`` and ``--order-file FILE``; the
+    CLI and the scripts that score it their own way share it."""
     from spaformer.data.orders import DEFAULT_ORDER
     from spaformer.engine.ordering import evaluation_order
 
     predict, info = checkpoint_predictor(path, device)
-    predict, dataset_order, _ = evaluation_order(predict, order, None, pattern=info.get("order") or DEFAULT_ORDER,
-                                                 checkpoint=info.get("checkpoint"), device=device, search=search)
-    return EvaluationSetup(predict, dataset_order, InputConfig(**info["inputs"]), info)
+    predict, dataset_order, ordered = evaluation_order(predict, order, order_file,
+                                                       pattern=info.get("order") or DEFAULT_ORDER,
+                                                       checkpoint=info.get("checkpoint"), device=device,
+                                                       search=search)
+    return EvaluationSetup(predict, dataset_order, InputConfig(**info["inputs"]), info, ordered)

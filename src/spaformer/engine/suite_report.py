@@ -277,7 +277,8 @@ def curve_stats(curves: list[list[list[float]]]) -> list[tuple[float, float, flo
 
 def _curves_chart(t: TableSpec, suite: Suite, results: dict[str, Any], path: Path) -> Path:
     """Validation PA against optimizer updates: a panel per table column, a line per row (the mean
-    over seeds, shaded ± std). A run's validation PA is over its whole validation split."""
+    over seeds, shaded ± std). A run's validation PA is over its whole validation split, so a run
+    whose cell is one category of a wider training set (the multi-task model) says so in its label."""
     plt = _pyplot()
     columns = results["tables"][t.key]["columns"]
     ncols = min(4, len(columns))
@@ -288,14 +289,16 @@ def _curves_chart(t: TableSpec, suite: Suite, results: dict[str, Any], path: Pat
         ax.set_visible(False)
     for ax, column in zip(axes.flat, columns, strict=False):
         for spec in suite.runs:
-            if spec.table != t.key or column not in dict(spec.cells):
+            cells = dict(spec.cells)
+            if spec.table != t.key or column not in cells:
                 continue
+            label = spec.label if cells[column] == "overall" else f"{spec.label} (its whole validation split)"
             seeds = results["runs"][spec.name]["seeds"].values()
             pts = curve_stats([s["train"]["curve"] for s in seeds if s["train"]])
             if not pts:
                 continue
             x, mean, std = zip(*pts, strict=True)
-            (line,) = ax.plot(x, mean, marker="o", ms=2, lw=1.2, label=spec.label)
+            (line,) = ax.plot(x, mean, marker="o", ms=2, lw=1.2, label=label)
             low = [m - s for m, s in zip(mean, std, strict=True)]
             high = [m + s for m, s in zip(mean, std, strict=True)]
             ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
