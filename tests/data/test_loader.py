@@ -67,6 +67,7 @@ def test_batch_index_helpers(batch):
     assert b.part_counts.tolist() == [5, 2]
     assert b.shape_index.tolist() == [0, 0, 0, 0, 0, 1, 1]
     assert b.position.tolist() == [0, 1, 2, 3, 4, 0, 1]
+    assert b.shape_slices == [slice(0, 5), slice(5, 7)]  # the table's five slots, then the pair's two
     assert b.contact_shape_index.tolist() == [0] * 8 + [1] * 2
     moved = b.to("cpu")
     assert torch.equal(moved.points, b.points) and moved.shape_ids == b.shape_ids

@@ -43,9 +43,7 @@ def recording_spread(predict: Callable[[AssemblyBatch], Tensor], spreads: list[T
 
     def run(batch: AssemblyBatch) -> Tensor:
         pred = predict(batch)
-        off = batch.part_offsets.tolist()
-        for b in range(batch.batch_size):
-            s = slice(off[b], off[b + 1])
+        for s in batch.shape_slices:
             spreads.append(translation_spread(pred[s, :3].detach().float().cpu(), batch.poses[s, :3].float().cpu()))
         return pred
 

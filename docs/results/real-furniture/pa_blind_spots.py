@@ -41,12 +41,11 @@ def correct_part_rotations(checkpoint: str, data: str, split: str, order: str) -
     records = iter(report.records)
     rows = []
     for batch, pred in seen:
-        offsets = batch.part_offsets.tolist()
-        for b in range(batch.batch_size):
+        for shape in batch.shape_slices:
             rec = next(records)
-            lo = offsets[b]
+            lo = shape.start
             gt_slots = [lo + int(m) for m in rec.matching]
-            slots = list(range(lo, offsets[b + 1]))
+            slots = list(range(lo, shape.stop))
             err = symmetric_rotation_error_deg(pred[slots, 3:], batch.poses[gt_slots, 3:].float(),
                                                batch.sym[gt_slots])
             extent = (batch.points[gt_slots].amax(1) - batch.points[gt_slots].amin(1)).amax(1)

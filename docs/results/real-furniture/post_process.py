@@ -78,9 +78,7 @@ def medoid(predict: Callable[[AssemblyBatch], Tensor], samples: int, points: int
         if per == "part":
             return runs[dist.argmin(0), torch.arange(runs.shape[1])]
         out = runs[0].clone()
-        off = batch.part_offsets.tolist()
-        for b in range(batch.batch_size):
-            s = slice(off[b], off[b + 1])
+        for s in batch.shape_slices:
             out[s] = runs[int(dist[:, s].sum(1).argmin()), s]
         return out
 
@@ -108,10 +106,8 @@ def floating(predict: Callable[[AssemblyBatch], Tensor], gap: float, counts: dic
 
     def run(batch: AssemblyBatch) -> Tensor:
         pred = predict(batch).float()
-        off = batch.part_offsets.tolist()
         pts = batch.points[:, ::EVERY_NTH_POINT]
-        for b in range(batch.batch_size):
-            s = slice(off[b], off[b + 1])
+        for s in batch.shape_slices:
             for name, poses in (("model", pred[s]), ("ground truth", batch.poses[s])):
                 gaps = nearest_gaps(poses, pts[s])
                 counts[name][0] += int((gaps > gap).sum())
@@ -126,10 +122,8 @@ def snap(predict: Callable[[AssemblyBatch], Tensor], min_gap: float, keep: float
 
     def run(batch: AssemblyBatch) -> Tensor:
         pred = predict(batch).float().clone()
-        off = batch.part_offsets.tolist()
         pts = batch.points[:, ::EVERY_NTH_POINT].float()
-        for b in range(batch.batch_size):
-            s = slice(off[b], off[b + 1])
+        for s in batch.shape_slices:
             posed = apply_pose(pred[s], pts[s]).numpy().astype(np.float64)
             for i in range(len(posed)):  # in assembly order, each part against the others as moved so far
                 dist, nearest = nearest_in_others(posed, i)
@@ -148,11 +142,10 @@ def spread(predict: Callable[[AssemblyBatch], Tensor], factor: float) -> Callabl
 
     def run(batch: AssemblyBatch) -> Tensor:
         pred = predict(batch).float().clone()
-        off = batch.part_offsets.tolist()
-        for b in range(batch.batch_size):
-            t = pred[off[b]:off[b + 1], :3]
+        for s in batch.shape_slices:
+            t = pred[s, :3]
             centre = t.mean(0)
-            pred[off[b]:off[b + 1], :3] = centre + factor * (t - centre)
+            pred[s, :3] = centre + factor * (t - centre)
         return pred
 
     return run

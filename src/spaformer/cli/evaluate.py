@@ -168,10 +168,9 @@ class PoseRecorder:
 
         out = self.predict(batch)
         poses = out.detach().float().cpu().numpy()
-        offs = batch.part_offsets.tolist()
         orders = batch.orders.cpu().numpy()
-        for i, index in enumerate(batch.indices.tolist()):
-            seq, order = poses[offs[i]:offs[i + 1]], orders[offs[i]:offs[i + 1]]
+        for i, (index, sl) in enumerate(zip(batch.indices.tolist(), batch.shape_slices, strict=True)):
+            seq, order = poses[sl], orders[sl]
             disk = np.empty_like(seq)
             disk[order] = seq
             self.shapes[index] = (batch.shape_ids[i], batch.categories[i], disk.round(6).tolist())

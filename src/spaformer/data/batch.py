@@ -56,6 +56,12 @@ class AssemblyBatch:
         return self.part_offsets[1:] - self.part_offsets[:-1]
 
     @property
+    def shape_slices(self) -> list[slice]:
+        """Per shape, its slots' slice of every per-slot tensor: ``points[batch.shape_slices[b]]``."""
+        offsets = self.part_offsets.tolist()
+        return [slice(a, b) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+
+    @property
     def shape_index(self) -> Tensor:
         """Shape of every slot (T,) long."""
         return torch.repeat_interleave(torch.arange(self.batch_size, device=self.points.device),

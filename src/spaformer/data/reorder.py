@@ -47,9 +47,7 @@ def reorder_batch(batch: AssemblyBatch, perms: Sequence[np.ndarray]) -> Assembly
     for name in [f.name for f in fields(batch) if f.name.endswith("geo_ids") and f.name in changes]:
         ids = changes[name]
         assert isinstance(ids, Tensor)
-        offsets = batch.part_offsets.tolist()
-        renum = [renumber_first_appearance(ids[a:b].cpu().numpy()) for a, b in zip(offsets[:-1], offsets[1:],
-                                                                                  strict=True)]
+        renum = [renumber_first_appearance(ids[sl].cpu().numpy()) for sl in batch.shape_slices]
         flat = np.concatenate(renum) if renum else np.zeros(0, np.int64)
         changes[name] = torch.from_numpy(flat).to(ids)
     contacts = batch.contacts.clone()
@@ -76,6 +74,4 @@ def input_order(batch: AssemblyBatch) -> list[np.ndarray]:
     """Per shape, the permutation that puts its slots in source part order (``orders`` ascending):
     the order the parts are stored in (a dataset) or were given in (``assemble``)."""
     orders = batch.orders.cpu().numpy()
-    offsets = batch.part_offsets.tolist()
-    return [np.argsort(orders[a:b], kind="stable").astype(np.int64) for a, b in zip(offsets[:-1], offsets[1:],
-                                                                                    strict=True)]
+    return [np.argsort(orders[sl], kind="stable").astype(np.int64) for sl in batch.shape_slices]

@@ -115,8 +115,7 @@ class LoadedOrderPredictor:
         """Per shape, the rank scores (P_b,) of the batch's slots (higher = earlier)."""
         self.model.eval()
         s = self.model(batch.to(self.device)).double().cpu().numpy()
-        offsets = batch.part_offsets.tolist()
-        return [s[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+        return [s[sl] for sl in batch.shape_slices]
 
 
 def likely_orders(scores: np.ndarray, groups: np.ndarray, k: int, width: int | None = None) -> list[np.ndarray]:
@@ -196,8 +195,7 @@ def pattern_orders(batch: AssemblyBatch, pattern: str, centroids: Tensor) -> lis
     c = centroids.detach().cpu().numpy()
     pts = batch.points.detach().cpu().numpy()
     volumes = (pts.max(axis=1) - pts.min(axis=1)).astype(np.float64).prod(axis=1)
-    offsets = batch.part_offsets.tolist()
-    return [pattern_order(pattern, c[a:b], volumes[a:b]) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    return [pattern_order(pattern, c[sl], volumes[sl]) for sl in batch.shape_slices]
 
 
 def _compose(first: Sequence[np.ndarray], then: Sequence[np.ndarray]) -> list[np.ndarray]:
@@ -220,8 +218,7 @@ def with_predicted_orders(batch: AssemblyBatch, order_model: LoadedOrderPredicto
         raise ValueError(f"{len(chosen)} choices for a batch of {batch.batch_size} shapes")
     if not any(chosen):
         return batch
-    offsets = batch.part_offsets.tolist()
-    keep = [np.arange(b - a, dtype=np.int64) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    keep = [np.arange(sl.stop - sl.start, dtype=np.int64) for sl in batch.shape_slices]
     pred = predicted_orders(order_model, batch)
     return reorder_batch(batch, [pred[b] if c else keep[b] for b, c in enumerate(chosen)])
 
@@ -332,18 +329,16 @@ class OrderedPredictor:
                 for b in changed:  # a shape whose order is stable keeps its poses
                     rounds[b] += 1
                 mask = torch.zeros(batch.num_parts, dtype=torch.bool)
-                offsets = batch.part_offsets.tolist()
+                slices = batch.shape_slices
                 for b in changed:
-                    mask[offsets[b]:offsets[b + 1]] = True
+                    mask[slices[b]] = True
                 poses = torch.where(mask[:, None], poses_new, poses)
                 orders = [new[b] if b in changed else orders[b] for b in range(batch.batch_size)]
         self.last_orders, self.refine_rounds = orders, rounds
         if self.score_against_slots:
             groups = batch.input_geo_ids.numpy()
-            offsets = batch.part_offsets.tolist()
-            for b, order in enumerate(orders):
-                self.records.append(OrderRecord.of(order, np.arange(len(order)), groups[offsets[b]:offsets[b + 1]],
-                                                   batch.categories[b]))
+            for b, (order, sl) in enumerate(zip(orders, batch.shape_slices, strict=True)):
+                self.records.append(OrderRecord.of(order, np.arange(len(order)), groups[sl], batch.categories[b]))
         return poses
 
     def _search(self, batch: AssemblyBatch, orders: list[np.ndarray], poses: Tensor
@@ -356,14 +351,12 @@ class OrderedPredictor:
         first = input_order(batch)
         inputs = reorder_batch(batch, first)
         scores = self.order_model.scores(inputs)
-        offsets = batch.part_offsets.tolist()
+        slices = batch.shape_slices
         groups = batch.input_geo_ids.numpy()
         per_shape = []
-        for b, (f, sc) in enumerate(zip(first, scores, strict=True)):
-            g = groups[offsets[b]:offsets[b + 1]][f]
-            per_shape.append([f[o] for o in likely_orders(sc, g, self.search)])
-        best = [assembly_consistency(batch.points[offsets[b]:offsets[b + 1]],
-                                     poses[offsets[b]:offsets[b + 1]]).score for b in range(batch.batch_size)]
+        for f, sc, sl in zip(first, scores, slices, strict=True):
+            per_shape.append([f[o] for o in likely_orders(sc, groups[sl][f], self.search)])
+        best = [assembly_consistency(batch.points[sl], poses[sl]).score for sl in slices]
         orders, poses = list(orders), poses.clone()
         for c in range(1, self.search):
             todo = [b for b in range(batch.batch_size) if len(per_shape[b]) > c]
@@ -372,7 +365,7 @@ class OrderedPredictor:
             trial = [per_shape[b][c] if len(per_shape[b]) > c else orders[b] for b in range(batch.batch_size)]
             trial_poses = self._poses(batch, trial)
             for b in todo:
-                sl = slice(offsets[b], offsets[b + 1])
+                sl = slices[b]
                 score = assembly_consistency(batch.points[sl], trial_poses[sl]).score
                 if score > best[b]:
                     best[b], orders[b] = score, trial[b]

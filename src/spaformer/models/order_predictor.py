@@ -195,10 +195,8 @@ class OrderPredictor(nn.Module):
 
         records = []
         for batch in batches:
-            offsets = batch.part_offsets.tolist()
             groups = batch.input_geo_ids.cpu().numpy()
-            for b, order in enumerate(self.predict_orders(batch)):
-                records.append(OrderRecord.of(order, np.arange(len(order)), groups[offsets[b]:offsets[b + 1]],
-                                              batch.categories[b]))
+            for b, (order, sl) in enumerate(zip(self.predict_orders(batch), batch.shape_slices, strict=True)):
+                records.append(OrderRecord.of(order, np.arange(len(order)), groups[sl], batch.categories[b]))
         overall = summarize_orders(records)["overall"]
         return {key: float(overall[key] or 0.0) for key in ("kendall_tau", "exact_match")}

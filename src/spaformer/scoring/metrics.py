@@ -432,7 +432,7 @@ def score_batch(
     tsq_sum = torch.zeros(b, dtype=torch.float64).index_add(0, sidx, tsq)
     n_conn = torch.zeros(b, dtype=torch.long).index_add(0, cidx, connected.long())
     n_cont = batch.contact_offsets[1:] - batch.contact_offsets[:-1]
-    offs = batch.part_offsets.tolist()
+    slices = batch.shape_slices
     local_perm = (perm - batch.part_offsets[:-1][sidx]).tolist()
     cd_list = cd.double().tolist()
     new = [
@@ -440,7 +440,7 @@ def score_batch(
             index=int(batch.indices[i]),
             shape_id=batch.shape_ids[i],
             category=batch.categories[i],
-            n_parts=offs[i + 1] - offs[i],
+            n_parts=slices[i].stop - slices[i].start,
             n_correct=int(n_correct[i]),
             n_contacts=int(n_cont[i]),
             n_connected=int(n_conn[i]),
@@ -448,8 +448,8 @@ def score_batch(
             rot_err_sum_deg=float(rot_sum[i]),
             rot_err_sym_sum_deg=float(rot_sym_sum[i]),
             trans_sq_sum=float(tsq_sum[i]),
-            part_cd=tuple(cd_list[offs[i]:offs[i + 1]]),
-            matching=tuple(local_perm[offs[i]:offs[i + 1]]),
+            part_cd=tuple(cd_list[slices[i]]),
+            matching=tuple(local_perm[slices[i]]),
         )
         for i in range(b)
     ]

@@ -108,17 +108,16 @@ class MeanPose:
 
     def __call__(self, batch: AssemblyBatch) -> Tensor:
         out = torch.tensor(IDENTITY_POSE, dtype=torch.float32).repeat(batch.num_parts, 1)
-        offs = batch.part_offsets.tolist()
-        for i, cat in enumerate(batch.categories):
+        for i, (cat, sl) in enumerate(zip(batch.categories, batch.shape_slices, strict=True)):
             if cat not in self.table:
                 raise ValueError(f"mean-pose: category {cat!r} of shape {batch.shape_ids[i]!r} has no shapes "
                                  f"in the fitted split (has: {', '.join(sorted(self.table))})")
-            n = offs[i + 1] - offs[i]
+            n = sl.stop - sl.start
             means = self.table[cat]
             t = np.repeat(self.fallback[cat][None], n, axis=0)
             k = min(n, len(means))
             t[:k] = means[:k]
-            out[offs[i]:offs[i + 1], :3] = torch.from_numpy(t).float()
+            out[sl, :3] = torch.from_numpy(t).float()
         return out
 
 
