@@ -348,3 +348,25 @@ def test_curve_of_a_run_scored_per_category_says_it_is_its_whole_validation_spli
     monkeypatch.setattr(suite_report, "_save", keep)
     suite_report._curves_chart(table, multi, results, tmp_path / "c.png")
     assert legends == {"Bag": ["multitask (its whole validation split)", "specific"]}
+
+
+COMMITTED_REPORTS = Path(__file__).parents[2] / "docs" / "results"
+
+
+@pytest.mark.parametrize("report", sorted(COMMITTED_REPORTS.glob("*-quick/results.json")), ids=lambda p: p.parent.name)
+def test_committed_quick_reports_give_every_method_of_a_table_the_same_updates_encoder_and_seeds(report):
+    """Issue 19's done-means on the reports in docs/results: every run of every table finished all of
+    the suite's seeds with the same optimizer updates, batch size and part encoder."""
+    doc = json.loads(report.read_text())
+    assert len(doc["budget"]["seeds"]) == 3
+    by_table: dict[str, set] = {}
+    for name, run in doc["runs"].items():
+        assert sorted(run["seeds"]) == sorted(map(str, doc["budget"]["seeds"])), name
+        for seed in run["seeds"].values():
+            train = seed["train"]
+            assert seed["test"] is not None and train["curve"], name
+            by_table.setdefault(run["table"], set()).add(
+                (train["updates"], train["batch_size"], json.dumps(train["encoder"], sort_keys=True)))
+    for table, facts in by_table.items():
+        assert facts == {(doc["budget"]["updates"], doc["budget"]["batch_size"],
+                          json.dumps(doc["encoder"], sort_keys=True))}, (table, facts)
