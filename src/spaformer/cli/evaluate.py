@@ -200,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         check_report_dir(Path(args.out), args.overwrite)
     info: dict[str, Any] = {}
+    inputs = None  # how a checkpoint's model reads its parts (a trivial predictor reads them all)
     if args.predictor is not None:
         from spaformer.engine.ordering import evaluation_order
 
@@ -216,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
 
         ckpt = paths[0]
         setup = checkpoint_evaluation(ckpt, args.order, args.device, args.order_search, args.order_file)
-        predict, order, ordered, info = setup.predict, setup.order, setup.ordered, setup.info
+        predict, order, ordered, info, inputs = setup.predict, setup.order, setup.ordered, setup.info, setup.inputs
         data = paths[1] if len(paths) == 2 else info.get("data_path")
         if not data:
             what = f"shipped weights {info['shipped']!r}" if info.get("shipped") else f"checkpoint {ckpt}"
@@ -238,12 +239,10 @@ def run(args: argparse.Namespace) -> int:
     check_parallelism(args.workers, "--workers")
     config = MetricConfig(match_points=args.match_points or None, match_seed=args.seed,
                           paper_compat=args.paper_compat, workers=args.workers)
-    from spaformer.data.inputs import InputConfig
-
     report = evaluate_dataset(recorder or predict, store, args.split, order, args.batch_size, args.paper_compat,
                               progress=not args.no_progress, config=config, seed=args.seed,
                               categories=args.categories, num_parts=num_parts, predictor_name=name,
-                              jobs=args.jobs, inputs=InputConfig(**info["inputs"]) if info else None)
+                              jobs=args.jobs, inputs=inputs)
     if info:
         report.meta["checkpoint"] = info
     if ordered is not None:
@@ -260,10 +259,11 @@ def run(args: argparse.Namespace) -> int:
         if recorder is not None:
             print(f"wrote {recorder.write(Path(out) / POSES_NAME, report.meta)}")
         if args.render:
+            from spaformer.data.inputs import InputConfig
             from spaformer.engine.renders import render_ranked
 
             pngs = render_ranked(predict, store, report.records, args.render, order, args.seed,
                                  Path(out) / "renders", config,
-                                 inputs=InputConfig(**info["inputs"]) if info else InputConfig())
+                                 inputs=inputs if inputs is not None else InputConfig())
             print(f"wrote {len(pngs)} pictures and viewer pages into {Path(out) / 'renders'}")
     return 0

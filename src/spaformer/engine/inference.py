@@ -5,12 +5,15 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spaformer.data.inputs import InputConfig
 from spaformer.engine.checkpoint import CheckpointError, load_checkpoint
 from spaformer.engine.trainer import make_predictor, resolve_device
 from spaformer.engine.weights import resolve_weights, shipped_name
+
+if TYPE_CHECKING:
+    from spaformer.engine.ordering import OrderedPredictor
 
 
 def checkpoint_inputs(meta: dict[str, Any], path: str | os.PathLike = "checkpoint") -> InputConfig:
@@ -64,7 +67,7 @@ class EvaluationSetup:
     order: str
     inputs: InputConfig
     info: dict[str, Any]
-    ordered: Any = None  # engine.ordering.OrderedPredictor | None
+    ordered: OrderedPredictor | None = None
 
 
 def checkpoint_evaluation(path: str | os.PathLike, order: str | None = None, device: str = "cpu",
