@@ -23,6 +23,7 @@ from spaformer.geometry.rotation import (
     quat_rotate,
     quat_to_matrix,
     random_quaternions,
+    turn_assembly,
 )
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -137,6 +138,24 @@ def test_apply_pose_is_rotation_then_translation():
     out = apply_pose(poses, pts)
     assert out.shape == (2, 2, 3)
     assert torch.equal(out[1], pts[1])
+
+
+def test_turn_assembly_quarter_turn_about_the_vertical():
+    # Two parts: one at (2, 0, 0) unrotated, one at (0, 1, 0) turned 90 deg about z; the assembly is
+    # turned 90 deg about y (x -> -z, z -> x) about the centre (1, 0, 0).
+    q_y = f64(S2, 0, S2, 0)
+    poses = torch.stack([f64(2, 0, 0, 1, 0, 0, 0), f64(0, 1, 0, S2, 0, 0, S2)])
+    out = turn_assembly(poses, q_y, f64(1, 0, 0))
+    # translations: (2,0,0) - c = (1,0,0) -> (0,0,-1) -> (1,0,-1); (0,1,0) - c = (-1,1,0) -> (0,1,1) -> (1,1,1)
+    assert torch.allclose(out[:, :3], f64(1, 0, -1, 1, 1, 1).reshape(2, 3), atol=1e-12)
+    assert torch.allclose(out[0, 3:], q_y, atol=1e-12)  # y-turn after the identity
+    # every posed point moves as the whole assembly does: R (x - c) + c
+    pts = torch.tensor([[[0.1, 0.2, 0.3], [-0.5, 0.0, 0.4]]], dtype=torch.float64).expand(2, 2, 3)
+    turn = torch.tensor([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]], dtype=torch.float64)
+    centre = f64(1, 0, 0)
+    expected = (apply_pose(poses, pts) - centre) @ turn.T + centre
+    assert torch.allclose(apply_pose(out, pts), expected, atol=1e-12)
+    assert (out[:, 3] >= 0).all()
 
 
 def test_quat_canonical_and_normalize():

@@ -104,6 +104,15 @@ def apply_pose(pose: Tensor, points: Tensor) -> Tensor:
     return quat_rotate(pose[..., 3:], points) + pose[..., None, :3]
 
 
+def turn_assembly(poses: Tensor, q: Tensor, centre: Tensor) -> Tensor:
+    """Poses (P, 7) ``[t, q]`` of a whole assembly turned rigidly by the rotation ``q`` (4,) about
+    the point ``centre`` (3,): every posed point ``x = R_i p + t_i`` moves to ``R(q) (x - c) + c``.
+    Rotations become ``q * q_i`` (canonical, ``qw >= 0``) and translations ``R(q) (t_i - c) + c``."""
+    turn = quat_to_matrix(q)
+    t = (poses[:, :3] - centre) @ turn.T + centre
+    return torch.cat([t, quat_canonical(quat_multiply(q.expand(len(poses), 4), poses[:, 3:]))], dim=1)
+
+
 def geodesic_angle(q1: Tensor, q2: Tensor) -> Tensor:
     """Angle in radians of the rotation taking ``q1`` to ``q2``, in [0, pi]. (..., 4) x2 -> (...).
 
