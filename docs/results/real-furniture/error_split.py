@@ -13,10 +13,10 @@ the model's part positions spread compared with the ground truth's
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 
 import torch
+from script_args import checkpoint_parser
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
@@ -51,11 +51,7 @@ def recording_spread(predict: Callable[[AssemblyBatch], Tensor], spreads: list[T
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoint")
-    ap.add_argument("dataset")
-    ap.add_argument("--split", default="test")
-    ap.add_argument("--order", default="diagonal", help="an evaluate --order mode (default: diagonal)")
+    ap = checkpoint_parser(__doc__)
     args = ap.parse_args()
     setup = checkpoint_evaluation(args.checkpoint, args.order)
     store, predict = open_dataset(args.dataset), setup.predict

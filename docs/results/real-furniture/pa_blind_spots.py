@@ -12,11 +12,11 @@ are turned by more than 45 and 90 degrees, by part size, and the worst ones.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import numpy as np
 import torch
+from script_args import checkpoint_parser
 
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
@@ -62,14 +62,10 @@ def share(n: int, total: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoint")
-    parser.add_argument("data")
-    parser.add_argument("--split", default="test")
-    parser.add_argument("--order", default="diagonal")
+    parser = checkpoint_parser(__doc__)
     parser.add_argument("--worst", type=int, default=8, help="list this many of the most turned correct parts")
     args = parser.parse_args(argv)
-    rows = correct_part_rotations(args.checkpoint, args.data, args.split, args.order)
+    rows = correct_part_rotations(args.checkpoint, args.dataset, args.split, args.order)
     correct = [r for r in rows if r["correct"]]
     print(f"{len(rows)} parts, {len(correct)} PA-correct ({100 * len(correct) / len(rows):.2f} %)")
     print("| largest extent | PA-correct parts | turned > 45 deg | turned > 90 deg |")

@@ -28,13 +28,13 @@ buy (judged on the synthetic validation splits, the real objects reported, not u
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from collections.abc import Callable
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
+from script_args import checkpoint_parser
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
@@ -152,11 +152,7 @@ def spread(predict: Callable[[AssemblyBatch], Tensor], factor: float) -> Callabl
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoint")
-    ap.add_argument("dataset")
-    ap.add_argument("--split", default="val")
-    ap.add_argument("--order", default="diagonal", help="an evaluate --order mode (default: diagonal)")
+    ap = checkpoint_parser(__doc__, split="val")
     ap.add_argument("--samples", default="4,8", help="comma-separated K of the subset medoids")
     ap.add_argument("--snap", default="0.01:0.004", help="comma-separated GAP:DISTANCE of the snap rows")
     ap.add_argument("--spread", default="1.05,1.1,1.15", help="comma-separated factors S of the spread rows")

@@ -22,11 +22,11 @@ a predictor. ``spaformer evaluate`` never turns anything.
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Callable
 
 import torch
+from script_args import checkpoint_parser
 from torch import Tensor
 
 from spaformer.data.batch import AssemblyBatch
@@ -64,11 +64,7 @@ def turning(predict: Callable[[AssemblyBatch], Tensor], quarters: int,
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoint")
-    ap.add_argument("dataset")
-    ap.add_argument("--split", default="test")
-    ap.add_argument("--order", default="diagonal", help="an evaluate --order mode (default: diagonal)")
+    ap = checkpoint_parser(__doc__)
     args = ap.parse_args()
     setup = checkpoint_evaluation(args.checkpoint, args.order)
     store = open_dataset(args.dataset)
