@@ -34,7 +34,7 @@ from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
 from spaformer.engine.inference import checkpoint_evaluation
 from spaformer.geometry.rotation import axis_angle_to_quat, turn_assembly
-from spaformer.scoring.metrics import summarize
+from spaformer.scoring.metrics import aggregate
 
 QUARTER_TURNS = (0, 1, 2, 3)
 
@@ -73,17 +73,17 @@ def main() -> None:
                              inputs=setup.inputs).records for k in QUARTER_TURNS]
     nearest = [min(QUARTER_TURNS, key=lambda k: runs[k][i].scd) for i in range(len(runs[0]))]
     chosen = [runs[k][i] for i, k in enumerate(nearest)]
-    rows = {"model": summarize(runs[0]), "nearest quarter turn (by SCD)": summarize(chosen)}
+    model, turned = aggregate(runs[0]), aggregate(chosen)
+    rows = {"model": model["overall"], "nearest quarter turn (by SCD)": turned["overall"]}
     print(f"{args.dataset} --split {args.split}, order {args.order}: {len(chosen)} shapes")
     print("\n| poses | PA % | CA % | SR % | SCD x1e3 |\n|---|---:|---:|---:|---:|")
     for name, s in rows.items():
         print(f"| {name} | {s['PA']:.2f} | {s['CA']:.2f} | {s['SR']:.2f} | {s['SCD']:.2f} |")
     print("\nshapes nearest per turn: " + ", ".join(f"{90 * k} deg {nearest.count(k)}" for k in QUARTER_TURNS))
-    cats = sorted({r.category for r in chosen})
+    cats = list(model["per_category"])
     print("\n| poses | " + " | ".join(cats) + " |\n|---|" + "---:|" * len(cats))
-    for name, recs in (("model", runs[0]), ("nearest quarter turn", chosen)):
-        per = {c: summarize([r for r in recs if r.category == c])["PA"] for c in cats}
-        print(f"| {name} | " + " | ".join(f"{per[c]:.1f}" for c in cats) + " |")
+    for name, summary in (("model", model), ("nearest quarter turn", turned)):
+        print(f"| {name} | " + " | ".join(f"{summary['per_category'][c]['PA']:.1f}" for c in cats) + " |")
     moved = [(runs[0][i], chosen[i], k) for i, k in enumerate(nearest) if k]
     if moved:
         print("\nshapes whose nearest turn is not 0 (parts placed: as predicted -> turned):")
