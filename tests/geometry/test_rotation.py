@@ -13,9 +13,11 @@ from hypothesis import strategies as st
 from spaformer.geometry.rotation import (
     IDENTITY_POSE,
     apply_pose,
+    axis_aligned_rotations,
     axis_angle_to_quat,
     geodesic_angle,
     matrix_to_quat,
+    nearest_axis_aligned,
     quat_canonical,
     quat_conjugate,
     quat_multiply,
@@ -250,3 +252,26 @@ def test_geodesic_angle_is_symmetric_and_equals_matrix_angle(a, b):
     # acos loses precision near 0 and pi; compare where it is well conditioned.
     if abs(cos) < 0.99:
         assert angle == pytest.approx(math.acos(cos), abs=1e-9)
+
+
+def test_axis_aligned_rotations_are_the_24_turns_of_a_cube():
+    table = axis_aligned_rotations()
+    assert table.shape == (24, 4) and torch.equal(table[0], f64(1, 0, 0, 0))
+    mats = quat_to_matrix(table)
+    # every entry is 0 or +-1 (each axis goes to a signed axis), all 24 differ, all proper rotations
+    assert torch.allclose(mats.abs().round(), mats.abs(), atol=1e-12)
+    assert len({tuple(m.round().flatten().tolist()) for m in mats}) == 24
+    assert torch.allclose(torch.linalg.det(mats), torch.ones(24, dtype=torch.float64))
+
+
+def test_nearest_axis_aligned_by_hand():
+    z, x = f64(0, 0, 1), f64(1, 0, 0)
+    deg = math.pi / 180
+    q = axis_angle_to_quat(torch.stack([z, x, z]), f64(100, -10, 50) * deg)  # (3, 4)
+    nearest, angle = nearest_axis_aligned(q)
+    # 100 deg about z is 10 deg from the quarter turn about z; -10 deg about x is 10 deg from the
+    # identity; 50 deg about z is 40 deg from the quarter turn (50 from the identity)
+    assert torch.allclose(nearest[0], f64(S2, 0, 0, S2), atol=1e-12)
+    assert torch.allclose(nearest[1], f64(1, 0, 0, 0), atol=1e-12)
+    assert torch.allclose(nearest[2], f64(S2, 0, 0, S2), atol=1e-12)
+    assert torch.allclose(angle, f64(10 * deg, 10 * deg, 40 * deg), atol=1e-9)

@@ -1,7 +1,7 @@
-"""Three model-free test-time fixes of a model's poses, scored by the protocol of ``spaformer evaluate``.
+"""Model-free test-time fixes of a model's poses, scored by the protocol of ``spaformer evaluate``.
 
     python docs/results/real-furniture/post_process.py CHECKPOINT DATASET [--split val] [--order diagonal]
-        [--samples 4,8] [--snap 0.01:0.004] [--spread 1.05,1.1,1.15]
+        [--samples 4,8] [--snap 0.01:0.004] [--spread 1.05,1.1,1.15] [--axis-snap 180,30]
 
 Rows printed (Markdown, PA / CA / SR overall):
 
@@ -19,8 +19,13 @@ Rows printed (Markdown, PA / CA / SR overall):
   centroid (rotations unchanged): predicted layouts are drawn together on the real objects
   (``error_split.py`` prints the spread), so a fixed factor is the simplest correction.
 
-Then the share of parts farther than the first ``G`` from every other part of their shape, in the
-model's poses and in the ground truth's.
+- ``axis snap <A``: every part whose predicted rotation is less than A degrees from one that maps
+  the axes onto signed axes (the 24 turns of a cube) given that rotation (translations
+  unchanged): furniture parts stand axis-aligned in their objects, so this tells whether the
+  rotation errors are tilts (which it removes) or wrong choices among the aligned turns.
+
+Then the share of parts farther than the first ``G`` from every other part of their shape, and of
+parts within 5 degrees of an axis-aligned rotation, in the model's poses and in the ground truth's.
 
 Nothing here is used by ``spaformer``; docs/results/real-furniture/README.md reports what the fixes
 buy (judged on the synthetic validation splits, the real objects reported, not used).
@@ -42,7 +47,7 @@ from spaformer.data.inputs import point_subset
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
 from spaformer.engine.inference import checkpoint_evaluation
-from spaformer.geometry.rotation import apply_pose
+from spaformer.geometry.rotation import apply_pose, nearest_axis_aligned
 
 EVERY_NTH_POINT = 4  # the posed points compared between runs and searched for gaps (speed only)
 
@@ -151,11 +156,44 @@ def spread(predict: Callable[[AssemblyBatch], Tensor], factor: float) -> Callabl
     return run
 
 
+ALIGNED_DEGREES = 5.0  # a rotation this close to an axis-aligned one counts as aligned
+
+
+def aligned(predict: Callable[[AssemblyBatch], Tensor], counts: dict[str, list[int]]) -> Callable:
+    """``predict`` unchanged, counting into ``counts`` (model / ground truth: [aligned, parts]) the
+    parts whose rotation is within ALIGNED_DEGREES of an axis-aligned one."""
+
+    def run(batch: AssemblyBatch) -> Tensor:
+        pred = predict(batch).float()
+        for name, poses in (("model", pred), ("ground truth", batch.poses.float())):
+            angle = torch.rad2deg(nearest_axis_aligned(poses[:, 3:])[1])
+            counts[name][0] += int((angle < ALIGNED_DEGREES).sum())
+            counts[name][1] += len(angle)
+        return pred
+
+    return run
+
+
+def axis_snap(predict: Callable[[AssemblyBatch], Tensor], max_degrees: float) -> Callable:
+    """A predictor turning every part within ``max_degrees`` of an axis-aligned rotation onto it."""
+
+    def run(batch: AssemblyBatch) -> Tensor:
+        pred = predict(batch).float().clone()
+        nearest, angle = nearest_axis_aligned(pred[:, 3:])
+        close = torch.rad2deg(angle) < max_degrees
+        pred[close, 3:] = nearest[close]
+        return pred
+
+    return run
+
+
 def main() -> None:
     ap = checkpoint_parser(__doc__, split="val")
     ap.add_argument("--samples", default="4,8", help="comma-separated K of the subset medoids")
     ap.add_argument("--snap", default="0.01:0.004", help="comma-separated GAP:DISTANCE of the snap rows")
     ap.add_argument("--spread", default="1.05,1.1,1.15", help="comma-separated factors S of the spread rows")
+    ap.add_argument("--axis-snap", default="180,30",
+                    help="comma-separated largest angles A (degrees) of the axis-snap rows")
     args = ap.parse_args()
     torch.set_num_threads(1)
     setup = checkpoint_evaluation(args.checkpoint, args.order)
@@ -165,7 +203,8 @@ def main() -> None:
     store = open_dataset(args.dataset)
     counts = {"model": [0, 0], "ground truth": [0, 0]}
     first_gap = float(args.snap.split(":")[0]) if args.snap else 0.01
-    rows: dict[str, Callable] = {"model": floating(predict, first_gap, counts)}
+    turns = {"model": [0, 0], "ground truth": [0, 0]}
+    rows: dict[str, Callable] = {"model": floating(aligned(predict, turns), first_gap, counts)}
     for k in (int(v) for v in args.samples.split(",") if v):
         rows[f"{k} subsets, part medoid"] = medoid(predict, k, inputs.points, "part")
         rows[f"{k} subsets, shape medoid"] = medoid(predict, k, inputs.points, "shape")
@@ -174,6 +213,8 @@ def main() -> None:
         rows[f"snap {spec}"] = snap(predict, gap, keep)
     for factor in (float(v) for v in args.spread.split(",") if v):
         rows[f"spread x{factor:g}"] = spread(predict, factor)
+    for degrees in (float(v) for v in args.axis_snap.split(",") if v):
+        rows[f"axis snap <{degrees:g}"] = axis_snap(predict, degrees)
     print(f"{args.dataset} --split {args.split} --order {args.order}\n")
     print("| poses | PA % | CA % | SR % |\n|---|---:|---:|---:|")
     for name, p in rows.items():
@@ -181,6 +222,8 @@ def main() -> None:
         print(f"| {name} | {o['PA']:.2f} | {o['CA']:.2f} | {o['SR']:.2f} |", flush=True)
     print(f"\nparts farther than {first_gap} from every other part of their shape ({counts['model'][1]} parts): "
           + ", ".join(f"{name} {100 * n / max(total, 1):.1f} %" for name, (n, total) in counts.items()))
+    print(f"parts within {ALIGNED_DEGREES:g} degrees of an axis-aligned rotation: "
+          + ", ".join(f"{name} {100 * n / max(total, 1):.1f} %" for name, (n, total) in turns.items()))
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ return tensors with arbitrary leading batch dimensions ``(...)``.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import torch
@@ -111,6 +112,30 @@ def turn_assembly(poses: Tensor, q: Tensor, centre: Tensor) -> Tensor:
     turn = quat_to_matrix(q)
     t = (poses[:, :3] - centre) @ turn.T + centre
     return torch.cat([t, quat_canonical(quat_multiply(q.expand(len(poses), 4), poses[:, 3:]))], dim=1)
+
+
+def axis_aligned_rotations(dtype=torch.float64) -> Tensor:
+    """The 24 rotations that map the coordinate axes onto signed coordinate axes (the rotation
+    group of a cube), as canonical quaternions (24, 4), identity first."""
+    mats = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = torch.zeros(3, 3, dtype=torch.float64)
+            for row, (col, sign) in enumerate(zip(perm, signs, strict=True)):
+                m[row, col] = sign
+            if torch.linalg.det(m) > 0:
+                mats.append(m)
+    return quat_canonical(matrix_to_quat(torch.stack(mats))).to(dtype)
+
+
+def nearest_axis_aligned(q: Tensor) -> tuple[Tensor, Tensor]:
+    """Per rotation ``q`` (..., 4): the nearest of the 24 :func:`axis_aligned_rotations` (..., 4)
+    (canonical) and the angle to it in radians (...), at most about 62.8 degrees."""
+    table = axis_aligned_rotations(q.dtype).to(q.device)
+    # |<q, a>| = cos(angle / 2): the largest absolute dot product is the nearest rotation
+    dots = (quat_normalize(q)[..., None, :] * table).sum(-1).abs()  # (..., 24)
+    nearest = table[dots.argmax(-1)]
+    return nearest, geodesic_angle(q, nearest)
 
 
 def geodesic_angle(q1: Tensor, q2: Tensor) -> Tensor:
