@@ -187,6 +187,11 @@ def axis_snap(predict: Callable[[AssemblyBatch], Tensor], max_degrees: float) ->
     return run
 
 
+def shares(counts: dict[str, list[int]]) -> str:
+    """``counts`` (name: [n, total]) as ``name P %, ...``, the percentages of n in total."""
+    return ", ".join(f"{name} {100 * n / max(total, 1):.1f} %" for name, (n, total) in counts.items())
+
+
 def main() -> None:
     ap = checkpoint_parser(__doc__, split="val")
     ap.add_argument("--samples", default="4,8", help="comma-separated K of the subset medoids")
@@ -221,9 +226,8 @@ def main() -> None:
         o = evaluate_dataset(p, store, args.split, order, progress=False, inputs=inputs).summary["overall"]
         print(f"| {name} | {o['PA']:.2f} | {o['CA']:.2f} | {o['SR']:.2f} |", flush=True)
     print(f"\nparts farther than {first_gap} from every other part of their shape ({counts['model'][1]} parts): "
-          + ", ".join(f"{name} {100 * n / max(total, 1):.1f} %" for name, (n, total) in counts.items()))
-    print(f"parts within {ALIGNED_DEGREES:g} degrees of an axis-aligned rotation: "
-          + ", ".join(f"{name} {100 * n / max(total, 1):.1f} %" for name, (n, total) in turns.items()))
+          + shares(counts))
+    print(f"parts within {ALIGNED_DEGREES:g} degrees of an axis-aligned rotation: " + shares(turns))
 
 
 if __name__ == "__main__":
