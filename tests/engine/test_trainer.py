@@ -194,3 +194,38 @@ def test_init_from_starts_from_a_checkpoints_weights_with_a_fresh_schedule(tiny_
     with pytest.raises(CheckpointError, match="ffn_dim: 64 there, 128 here"):
         Trainer(wider, log=lambda s: None).fit()
     assert not (tmp_path / "third").exists()
+
+
+def test_grow_layers_starts_a_deeper_model_from_a_shallower_checkpoint(tiny_dataset, tmp_path):
+    import torch
+
+    from spaformer.engine.checkpoint import CheckpointError, load_checkpoint
+    from spaformer.engine.config import ConfigError
+
+    first = Trainer(tiny_config(tiny_dataset, tmp_path / "first", "train.epochs=1", "model.num_layers=1"),
+                    log=lambda s: None).fit()
+    start = str(first.last_checkpoint)
+    parent = load_checkpoint(first.last_checkpoint).state_dict
+    deeper = tiny_config(tiny_dataset, tmp_path / "deeper", "train.epochs=1", "optim.lr=1e-9",
+                         "model.num_layers=3", f"train.init_from={start}")
+    with pytest.raises(CheckpointError, match=r"num_layers: 1 there, 3 here\) \(train.grow_layers=true adds"):
+        Trainer(deeper, log=lambda s: None).fit()
+    assert not (tmp_path / "deeper").exists()
+    logs: list[str] = []
+    grown = Trainer(tiny_config(tiny_dataset, tmp_path / "grown", "train.epochs=1", "optim.lr=1e-9",
+                                "model.num_layers=3", f"train.init_from={start}", "train.grow_layers=true"),
+                    log=logs.append).fit()
+    child = load_checkpoint(grown.last_checkpoint)
+    assert child.model_config["num_layers"] == 3
+    assert child.meta["init_from"]["num_layers"] == 1
+    assert any("encoder: 1 trained layers + 2 identity layers" in s for s in logs)
+    learned = [k for k in parent if "running_" not in k and "num_batches" not in k]  # not BN stats
+    assert all(torch.allclose(child.state_dict[k], parent[k], atol=1e-6) for k in learned)
+    assert child.state_dict["encoder.layers.2.attn.out.weight"].abs().max() < 1e-6  # still (almost) zero
+    # never more layers than the run's model, and only with init_from
+    fewer = tiny_config(tiny_dataset, tmp_path / "fewer", "model.num_layers=1",
+                        f"train.init_from={grown.last_checkpoint}", "train.grow_layers=true")
+    with pytest.raises(CheckpointError, match=r"num_layers: 3 there, 1 here\) \(train.grow_layers lets"):
+        Trainer(fewer, log=lambda s: None).fit()
+    with pytest.raises(ConfigError, match="train.grow_layers needs train.init_from"):
+        tiny_config(tiny_dataset, tmp_path / "none", "train.grow_layers=true").validate()

@@ -176,6 +176,10 @@ class TrainConfig:
     initialisation; the model config must be the checkpoint's. The optimizer, the learning-rate
     schedule and the update count start fresh; ``--resume`` continues the run's own checkpoint
     and does not read it again.
+    grow_layers: let ``init_from`` have fewer transformer layers (``model.num_layers``) than this
+    run, its config otherwise the same: the extra layers are appended and start as identities,
+    so the deeper model first predicts exactly what the checkpoint did
+    (:mod:`spaformer.models.growth`; pre-norm models only).
     """
 
     epochs: int = 800
@@ -190,6 +194,7 @@ class TrainConfig:
     compile: Literal["auto"] | bool = "auto"
     snapshot_every: int | None = None
     init_from: str | None = None
+    grow_layers: bool = False
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -215,6 +220,10 @@ class TrainConfig:
         if self.init_from is not None and not (isinstance(self.init_from, str) and self.init_from.strip()):
             raise ConfigError(f"train.init_from must be a checkpoint path or shipped weights name, got "
                               f"{self.init_from!r}")
+        if not isinstance(self.grow_layers, bool):
+            raise ConfigError(f"train.grow_layers must be true or false, got {self.grow_layers!r}")
+        if self.grow_layers and self.init_from is None:
+            raise ConfigError("train.grow_layers needs train.init_from (the checkpoint with fewer layers)")
 
 
 @dataclass

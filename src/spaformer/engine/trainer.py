@@ -60,6 +60,7 @@ from spaformer.engine.ordering import (
 )
 from spaformer.engine.rundir import prepare_run_dir
 from spaformer.engine.speed import adam_options, configure_step
+from spaformer.models.growth import deepened_state
 from spaformer.models.registry import build_model
 from spaformer.safety import DirLock
 from spaformer.scoring.losses import LossWeights, assembly_loss
@@ -176,14 +177,17 @@ def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
     os.replace(tmp, path)
 
 
-def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+def initial_weights(spec: str, model_name: str, model_config: Any,
+                    grow_layers: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights of ``train.init_from`` (a checkpoint, run directory or shipped name) for a run
     whose model is ``model_name`` with ``model_config``, and where they came from (``checkpoint``:
     the shipped name or the directory given, ``step``: the updates they had, ``data``: their
-    training data's content hash, and ``init_from``: their own record when they were trained on
-    from other weights in turn).
+    training data's content hash, ``num_layers``: theirs when the run has more (``grow_layers``),
+    and ``init_from``: their own record when they were trained on from other weights in turn).
 
-    Raises CheckpointError when the checkpoint's model or any of its config entries differs.
+    Raises CheckpointError when the checkpoint's model or any of its config entries differs; with
+    ``grow_layers`` the checkpoint may have fewer ``num_layers`` (the run's model adds layers that
+    start as identities: :func:`spaformer.models.growth.deepened_state`), never more.
     """
     from spaformer.engine.weights import init_from_record, resolve_weights, shipped_label
 
@@ -194,16 +198,31 @@ def initial_weights(spec: str, model_name: str, model_config: Any) -> tuple[dict
         raise ckpt.CheckpointError(f"train.init_from {spec}: a {have['name']!r} checkpoint, but this run trains "
                                    f"{want['name']!r}")
     keys = sorted(set(want["config"]) | set(have["config"]))
+    deeper = grow_layers and _fewer_layers(have["config"], want["config"])
     differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
-              if have["config"].get(k) != want["config"].get(k)]
+              if have["config"].get(k) != want["config"].get(k) and not (deeper and k == "num_layers")]
     if differ:
+        if grow_layers:
+            hint = " (train.grow_layers lets the checkpoint have fewer num_layers, nothing else)"
+        elif _fewer_layers(have["config"], want["config"]):
+            hint = " (train.grow_layers=true adds the missing layers as identities)"
+        else:
+            hint = ""
         raise ckpt.CheckpointError(f"train.init_from {spec}: its model config differs from this run's ("
-                                   + "; ".join(differ) + ")")
+                                   + "; ".join(differ) + ")" + hint)
     source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
               "data": (loaded.meta.get("data") or {}).get("hash")}
+    if deeper:
+        source["num_layers"] = have["config"]["num_layers"]
     if init_from_record(loaded.meta) is not None:  # they were trained on from others in turn
         source["init_from"] = init_from_record(loaded.meta)
     return loaded.state_dict, source
+
+
+def _fewer_layers(have: dict[str, Any], want: dict[str, Any]) -> bool:
+    """Whether a checkpoint's model config ``have`` has fewer transformer layers than ``want``."""
+    a, b = have.get("num_layers"), want.get("num_layers")
+    return isinstance(a, int) and isinstance(b, int) and a < b
 
 
 def _subset(ds: AssemblyDataset, limit: int | None) -> torch.utils.data.Dataset:
@@ -290,17 +309,23 @@ class Trainer:
         train_ds, val_sets = self._datasets(stores)
         model_cfg = cfg.model_config()
         # Bad starting weights fail before the run directory is made too.
-        init_weights, init_source = (initial_weights(cfg.train.init_from, cfg.model_name(), model_cfg)
+        init_weights, init_source = (initial_weights(cfg.train.init_from, cfg.model_name(), model_cfg,
+                                                     cfg.train.grow_layers)
                                      if cfg.train.init_from and not self.resume else (None, None))
         order_model = self._order_model(log=ctx.is_main)
         self._prepare_run_dir(ctx, store)
         torch.manual_seed(cfg.train.seed)
         model = build_model(cfg.model_name(), model_cfg).to(device)
         if init_weights is not None:
+            grown: dict[str, tuple[int, int]] = {}
+            if "num_layers" in init_source:
+                init_weights, grown = deepened_state(init_weights, model)
             model.load_state_dict(init_weights)
             if ctx.is_main:
+                deeper = "".join(f"; {path}: {a} trained layers + {b - a} identity layers"
+                                 for path, (a, b) in grown.items())
                 self.log(f"starting from the weights of {init_source['checkpoint']} "
-                         f"(after {init_source['step']} updates)")
+                         f"(after {init_source['step']} updates{deeper})")
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay,
                                      **adam_options(device))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
