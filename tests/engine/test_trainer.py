@@ -227,5 +227,13 @@ def test_grow_layers_starts_a_deeper_model_from_a_shallower_checkpoint(tiny_data
                         f"train.init_from={grown.last_checkpoint}", "train.grow_layers=true")
     with pytest.raises(CheckpointError, match=r"num_layers: 3 there, 1 here\) \(train.grow_layers lets"):
         Trainer(fewer, log=lambda s: None).fit()
+    # post-norm layers cannot start as identities: refused before a run directory is made
+    post = Trainer(tiny_config(tiny_dataset, tmp_path / "post", "train.epochs=1", "model.num_layers=1",
+                               "model.norm_first=false"), log=lambda s: None).fit()
+    deeper_post = tiny_config(tiny_dataset, tmp_path / "post3", "model.num_layers=3", "model.norm_first=false",
+                              f"train.init_from={post.last_checkpoint}", "train.grow_layers=true")
+    with pytest.raises(CheckpointError, match="grow_layers needs a pre-norm model"):
+        Trainer(deeper_post, log=lambda s: None).fit()
+    assert not (tmp_path / "post3").exists()
     with pytest.raises(ConfigError, match="train.grow_layers needs train.init_from"):
         tiny_config(tiny_dataset, tmp_path / "none", "train.grow_layers=true").validate()

@@ -210,6 +210,9 @@ def initial_weights(spec: str, model_name: str, model_config: Any,
             hint = ""
         raise ckpt.CheckpointError(f"train.init_from {spec}: its model config differs from this run's ("
                                    + "; ".join(differ) + ")" + hint)
+    if deeper and want["config"].get("norm_first") is False:
+        raise ckpt.CheckpointError(f"train.init_from {spec}: train.grow_layers needs a pre-norm model "
+                                   f"(model.norm_first: true): post-norm layers cannot start as identities")
     source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
               "data": (loaded.meta.get("data") or {}).get("hash")}
     if deeper:
