@@ -198,13 +198,14 @@ def initial_weights(spec: str, model_name: str, model_config: Any,
         raise ckpt.CheckpointError(f"train.init_from {spec}: a {have['name']!r} checkpoint, but this run trains "
                                    f"{want['name']!r}")
     keys = sorted(set(want["config"]) | set(have["config"]))
-    deeper = grow_layers and _fewer_layers(have["config"], want["config"])
+    fewer = _fewer_layers(have["config"], want["config"])
+    deeper = grow_layers and fewer
     differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
               if have["config"].get(k) != want["config"].get(k) and not (deeper and k == "num_layers")]
     if differ:
         if grow_layers:
             hint = " (train.grow_layers lets the checkpoint have fewer num_layers, nothing else)"
-        elif _fewer_layers(have["config"], want["config"]):
+        elif fewer:
             hint = " (train.grow_layers=true adds the missing layers as identities)"
         else:
             hint = ""
