@@ -4,11 +4,11 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from spaformer.data.importers.shapeassembly import execute_block, execute_program, parse_program
-from spaformer.data.importers.shapeassembly.solvers import Cuboid, min_rotation, nearest_lattice_pair
+from spaformer.data.importers.shapeassembly.solvers import FINE_TOL, Cuboid, min_rotation, nearest_lattice_pair
 
 ATOL = 1e-3
 
@@ -297,10 +297,15 @@ def tree_program(draw):
 
 @settings(max_examples=40, deadline=None)
 @given(tree_program())
+@example(lines=["cube0 = Cuboid(0.25, 0.25, 0.25, False)", "attach(cube0, bbox, 0.5, 1, 0.5, 0.0, 1.0, 0.99999)",
+                "attach(cube0, bbox, 0.5, 0, 0.5, 0.0, 0.0, 1.0)"])  # within FINE_TOL: S2 skips, a 1e-5 gap stays
 def test_every_attach_point_coincides_after_execution(lines):
     local = execute_block(parse_program(block(lines), "t.txt").blocks[0])
     assert local.attaches
-    # exact but for the 1e-8 guard in S2's resize denominator (about 1e-9 here)
+    # Exact but for the 1e-8 guard in S2's resize denominator (about 1e-9 here) and, as in the
+    # reference executor, S2's skips: no resize or rotation when the point is already within
+    # FINE_TOL of its target (e.g. a second bbox attach at z 1.0 after one at 0.99999 leaves 1e-5).
     for rec in local.attaches:
         a, b = local.cuboids[rec.a], local.cuboids[rec.b]
-        np.testing.assert_allclose(a.world(np.array(rec.pa)), b.world(np.array(rec.pb)), atol=1e-7)
+        gap = float(np.linalg.norm(a.world(np.array(rec.pa)) - b.world(np.array(rec.pb))))
+        assert gap < FINE_TOL + 1e-7, (rec, gap)
