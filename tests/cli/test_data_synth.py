@@ -40,6 +40,15 @@ def test_synth_builds_and_prints_statistics(tmp_path, capsys):
     )
 
 
+def test_synth_stretch_is_recorded_and_checked(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["data", "synth", *SMALL, "--stretch", "0.4", "--out", str(out), "--quiet"]) == 0
+    assert json.loads((out / "meta.json").read_text())["source"]["config"]["stretch"] == 0.4
+    err = _error(capsys, ["data", "synth", *SMALL, "--stretch", "1.5", "--out", str(tmp_path / "bad")])
+    assert "stretch must be in [0, 1.0]" in err and "1.5" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_info(dataset, capsys):
     assert main(["data", "info", str(dataset)]) == 0
     text = capsys.readouterr().out

@@ -178,6 +178,8 @@ def test_init_from_starts_from_a_checkpoints_weights_with_a_fresh_schedule(tiny_
     assert child.meta["init_from"] == {"checkpoint": start, "step": 2 * steps,
                                        "data": parent.meta["data"]["hash"]}
     assert shipped_meta(child.meta)["init_from"]["step"] == 2 * steps
+    # weights shipped from the parent keep its data hash, so a run started from them records it too
+    assert shipped_meta(parent.meta)["data"]["hash"] == parent.meta["data"]["hash"]
     assert any("starting from the weights of" in s and f"after {2 * steps} updates" in s for s in logs)
     # resuming reads the run's own checkpoint and keeps where its weights came from
     resumed = Trainer(tiny_config(tiny_dataset, tmp_path / "second", "train.epochs=2", "optim.lr=1e-9",

@@ -89,6 +89,7 @@ def test_shipped_meta_keeps_the_model_and_drops_the_rest():
 def test_shipped_meta_names_a_training_mix_without_paths():
     meta = {"model": {"name": "m"}, "data": {"path": "/abs/synthetic-full", "hash": "sha256:a", "points_per_part": 7,
                                              "mix": [{"path": "/abs/flatpack", "hash": "sha256:b"}]}}
+    assert shipped_meta(meta)["data"]["hash"] == "sha256:a"  # what a run started from them records
     assert shipped_meta(meta)["data"]["mix"] == [{"name": "synthetic-full", "hash": "sha256:a"},
                                                  {"name": "flatpack", "hash": "sha256:b"}]
 

@@ -1,21 +1,45 @@
 """Which way the assembled objects of a dataset face: how many are deeper (z) than wide (x).
 
     python docs/results/real-furniture/facing.py DATASET[:SPLIT]...
+    python docs/results/real-furniture/facing.py DATASET --metrics EVAL/metrics.json
+    python docs/results/real-furniture/facing.py DATASET --turn-deeper OUT
 
 Per dataset (a split when given, else every shape) and category: the number of shapes, how many
 of them extend farther along z than along x in their ground-truth assembly (y is up), and the
 median x, y, z extents (normalised shape units). A model can only learn the facing convention of
 its training sets; ``yaw_turns.py`` measures what a test set with another one costs.
+
+``--metrics``: the PA of a ``spaformer evaluate`` report on DATASET (its ``metrics.json``) over
+the shapes deeper than wide and over the others. ``--turn-deeper OUT``: a copy of DATASET, written
+to OUT, with every shape deeper than wide turned a quarter about the vertical (poses only, so
+the model's input is the same; ``evaluate`` on it asks what those shapes score in the other
+facing).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+import dataclasses
+import json
+import math
 from collections import defaultdict
 
 import numpy as np
+import torch
 
-from spaformer.data.store import open_dataset
+from spaformer.data.store import open_dataset, write_dataset
+from spaformer.geometry.rotation import axis_angle_to_quat, turn_assembly
+
+
+def shape_extents(assembly) -> np.ndarray:
+    """Extents (3,) along x, y, z of one record's GT-assembled points."""
+    pts = assembly.assembled_points().reshape(-1, 3)
+    return pts.max(0) - pts.min(0)
+
+
+def deeper_than_wide(ext: np.ndarray) -> bool:
+    """True when a shape extends farther along z than along x."""
+    return bool(ext[2] > ext[0])
 
 
 def extents(dataset: str, split: str | None) -> dict[str, np.ndarray]:
@@ -25,23 +49,68 @@ def extents(dataset: str, split: str | None) -> dict[str, np.ndarray]:
     out: dict[str, list[np.ndarray]] = defaultdict(list)
     for i in indices:
         a = store[int(i)]
-        pts = a.assembled_points().reshape(-1, 3)
-        out[a.category].append(pts.max(0) - pts.min(0))
+        out[a.category].append(shape_extents(a))
     return {c: np.stack(v) for c, v in sorted(out.items())}
 
 
-def main(argv: list[str]) -> None:
-    if not argv:
-        raise SystemExit(__doc__)
-    for arg in argv:
-        dataset, _, split = arg.partition(":")
-        print(f"\n{arg}\n\n| category | shapes | deeper than wide | median x / y / z |\n|---|---:|---:|---|")
-        for category, ext in extents(dataset, split or None).items():
-            deeper = int((ext[:, 2] > ext[:, 0]).sum())
-            med = np.median(ext, 0)
-            print(f"| {category} | {len(ext)} | {deeper} ({100 * deeper / len(ext):.0f} %) | "
-                  f"{med[0]:.2f} / {med[1]:.2f} / {med[2]:.2f} |")
+def print_counts(arg: str) -> None:
+    dataset, _, split = arg.partition(":")
+    print(f"\n{arg}\n\n| category | shapes | deeper than wide | median x / y / z |\n|---|---:|---:|---|")
+    for category, ext in extents(dataset, split or None).items():
+        deeper = int((ext[:, 2] > ext[:, 0]).sum())
+        med = np.median(ext, 0)
+        print(f"| {category} | {len(ext)} | {deeper} ({100 * deeper / len(ext):.0f} %) | "
+              f"{med[0]:.2f} / {med[1]:.2f} / {med[2]:.2f} |")
+
+
+def print_pa_by_facing(dataset: str, metrics: str) -> None:
+    """PA (micro over parts) of the report's shapes, deeper than wide or not."""
+    store = open_dataset(dataset)
+    counts = {True: [0, 0, 0], False: [0, 0, 0]}  # shapes, parts, correct parts
+    for shape in json.loads(open(metrics).read())["shapes"]:
+        key = deeper_than_wide(shape_extents(store[store.index_of(shape["shape_id"])]))
+        counts[key][0] += 1
+        counts[key][1] += shape["n_parts"]
+        counts[key][2] += shape["n_correct"]
+    print(f"\n{metrics}\n\n| shapes | count | parts | PA % |\n|---|---:|---:|---:|")
+    for key, name in ((True, "deeper than wide"), (False, "the others")):
+        s, p, c = counts[key]
+        print(f"| {name} | {s} | {p} | {100 * c / max(p, 1):.2f} |")
+
+
+def write_turned_copy(dataset: str, out: str) -> None:
+    """DATASET with every shape deeper than wide turned +90 degrees about y through the origin."""
+    store = open_dataset(dataset)
+    turn = axis_angle_to_quat(torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64),
+                              torch.tensor(math.pi / 2, dtype=torch.float64))
+    records, turned = [], []
+    for i in range(len(store)):
+        a = store[i]
+        if deeper_than_wide(shape_extents(a)):
+            poses = turn_assembly(torch.from_numpy(a.poses).double(), turn, torch.zeros(3, dtype=torch.float64))
+            a = dataclasses.replace(a, poses=poses.float().numpy())
+            turned.append(a.shape_id)
+        records.append(a)
+    splits = {name: [store.shape_ids[j] for j in store.split(name)] for name in store.split_names()}
+    source = dict(store.meta.get("source") or {}, turned_deeper_than_wide=turned)
+    write_dataset(out, records, splits, source=source)
+    print(f"wrote {out}: {len(turned)} of {len(store)} shapes turned ({', '.join(turned)})")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("datasets", nargs="+", help="DATASET[:SPLIT]")
+    parser.add_argument("--metrics", help="a spaformer evaluate metrics.json on the (first) dataset")
+    parser.add_argument("--turn-deeper", metavar="OUT", help="write the turned copy of the (first) dataset here")
+    args = parser.parse_args()
+    if args.metrics:
+        print_pa_by_facing(args.datasets[0].partition(":")[0], args.metrics)
+    elif args.turn_deeper:
+        write_turned_copy(args.datasets[0].partition(":")[0], args.turn_deeper)
+    else:
+        for arg in args.datasets:
+            print_counts(arg)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

@@ -50,6 +50,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="share (0..1) of Chair, Table, StorageFurniture and Bed shapes built with flat-pack "
         "decompositions (default: the preset's; 0 except for the flatpack preset)",
     )
+    p.add_argument(
+        "--stretch",
+        type=float,
+        default=None,
+        help="scale every shape by a random factor per axis, log-uniform in [-S, S] (e.g. 0.35: "
+        "x0.70..x1.42), keeping the longer horizontal side along x (default: 0, none; "
+        "docs/synthetic.md)",
+    )
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
     add_no_progress(p)
@@ -118,6 +126,7 @@ def run_synth(args: argparse.Namespace) -> int:
         points=args.points,
         seed=args.seed,
         flatpack_share=args.flatpack_share,
+        stretch=args.stretch,
     )
     out = args.out
     if out is None:

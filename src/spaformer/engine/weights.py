@@ -4,7 +4,7 @@ A shipped checkpoint is an ordinary checkpoint directory (``model.safetensors`` 
 no ``training.pt``), found through :mod:`importlib.resources`, so ``spaformer assemble quickstart ...``
 and ``spaformer demo`` work right after install with no training. :func:`export_checkpoint` makes
 one from a trained checkpoint: it copies the weights and keeps only the metadata that describes the
-model (name, config, epoch, step, metrics, versions, the data's points per part), with no training
+model (name, config, epoch, step, metrics, versions, the data's points per part and content hash), with no training
 history and no machine-specific paths.
 
 Everything here is generic over the folders of ``spaformer/assets/weights/``: a new shipped
@@ -273,7 +273,9 @@ def shipped_meta(meta: dict[str, Any], note: str | None = None) -> dict[str, Any
         raise _checkpoint_error("the checkpoint does not record its data's points_per_part; a shipped "
                                 "checkpoint must (spaformer assemble reads it)")
     out["data"] = {"points_per_part": n}
-    for key in ("num_shapes", "inputs"):  # inputs: how the model reads its parts (evaluate, assemble)
+    # inputs: how the model reads its parts (evaluate, assemble); hash: the (first) training set's
+    # content hash, which a run started from these weights records in its init_from
+    for key in ("num_shapes", "inputs", "hash"):
         if key in data:
             out["data"][key] = data[key]
     if data.get("mix"):  # a training mix: every dataset by folder name and content hash, no paths

@@ -6,9 +6,11 @@ its points are sampled from ``(seed, c, k, 1 + attempt)``. A build with a flat-p
 ``(seed, c, k, 0, 1)`` instead: its first number picks the style (flat-pack when below the share,
 for the categories of ``FLATPACK_GENERATORS``), the rest builds the shape, so such a build never
 repeats a shape of a build without a share (no shape of the ``full`` test split reappears in a
-flat-pack training split). Either way a shape's bytes depend neither on the number of worker
-processes nor on which other shapes are built. Workers compute with one torch
-thread (as the single-process path does), and results are written in shape order.
+flat-pack training split). A stretched build (``SynthConfig.stretch`` > 0) draws the shape from
+the same streams and then its stretch factors from ``(seed, c, k, 0, 2)``, so it holds stretched
+copies of the unstretched build's shapes, in the same splits. Either way a shape's bytes depend
+neither on the number of worker processes nor on which other shapes are built. Workers compute
+with one torch thread (as the single-process path does), and results are written in shape order.
 
 Contacts: the meshes of joined parts touch or overlap, but a sparse sample can miss a small joint.
 A shape whose record has a part without any contact is resampled (same meshes, a fresh sampling
@@ -39,12 +41,14 @@ from spaformer.data.synthetic.categories import (
 )
 from spaformer.data.synthetic.parts import Part, ambiguous_copies
 from spaformer.data.synthetic.presets import SynthConfig
+from spaformer.data.synthetic.stretch import stretch_parts
 from spaformer.geometry.frames import sample_mesh_points
 from spaformer.progress import progress_bar
 
 GENERATOR_VERSION = 1
 FLATPACK_VERSION = 1  # recorded in meta.json only for builds with a flat-pack share
 FLATPACK_STREAM = 1
+STRETCH_STREAM = 2
 MAX_PARTS = 20
 MIN_PARTS = 2
 GENERATE_ATTEMPTS = 100
@@ -54,16 +58,19 @@ CONTACT_ATTEMPTS = 4
 @dataclass(frozen=True)
 class ShapeTask:
     """One shape to build: the ``index``-th shape of ``category`` with ``n_points`` per part;
-    ``flatpack_share``: see :func:`generate_parts`."""
+    ``flatpack_share``, ``stretch``: see :func:`generate_parts`."""
 
     category: str
     index: int
     seed: int
     n_points: int
     flatpack_share: float = 0.0
+    stretch: float = 0.0
 
 
-def generate_parts(category: str, index: int, seed: int = 0, flatpack_share: float = 0.0) -> list[Part]:
+def generate_parts(
+    category: str, index: int, seed: int = 0, flatpack_share: float = 0.0, stretch: float = 0.0
+) -> list[Part]:
     """The part meshes of shape ``index`` of ``category`` (2..20 parts), deterministic in
     (seed, category, index, whether ``flatpack_share`` is 0). A draw outside the part-count range,
     or one that repeats a part whose canonical frame is ambiguous
@@ -73,6 +80,8 @@ def generate_parts(category: str, index: int, seed: int = 0, flatpack_share: flo
     flatpack_share: 0 (the classic benchmark) or the probability that a shape of a category of
     :data:`FLATPACK_GENERATORS` comes from its flat-pack generator (see the module docstring for
     the streams; the shapes that are flat-pack at one share are flat-pack at every larger share).
+    stretch: 0 or the largest |log| of the per-axis factors the parts are then scaled by
+    (:mod:`spaformer.data.synthetic.stretch`).
     """
     cat = category_index(category)  # raises ValueError naming an unknown category
     if not 0.0 <= flatpack_share <= 1.0:
@@ -87,6 +96,8 @@ def generate_parts(category: str, index: int, seed: int = 0, flatpack_share: flo
     for _ in range(GENERATE_ATTEMPTS):
         parts = gen(rng)
         if MIN_PARTS <= len(parts) <= MAX_PARTS and not ambiguous_copies(parts):
+            if stretch > 0:
+                parts = stretch_parts(parts, np.random.default_rng([seed, cat, index, 0, STRETCH_STREAM]), stretch)
             return parts
     raise RuntimeError(
         f"the {category} generator gave no shape of {MIN_PARTS}..{MAX_PARTS} parts in "
@@ -103,7 +114,7 @@ def isolated_parts(asm: Assembly) -> int:
 
 def build_shape(task: ShapeTask) -> Assembly:
     """The record of one synthetic shape (see the module docstring for the contact retries)."""
-    parts = generate_parts(task.category, task.index, task.seed, task.flatpack_share)
+    parts = generate_parts(task.category, task.index, task.seed, task.flatpack_share, task.stretch)
     return parts_to_record(parts, task)
 
 
@@ -141,7 +152,7 @@ def shape_tasks(config: SynthConfig) -> list[ShapeTask]:
     """All shapes of a config, grouped by category in canonical order."""
     counts = config.category_counts()
     return [
-        ShapeTask(c, k, config.seed, config.points_per_part, config.flatpack_share)
+        ShapeTask(c, k, config.seed, config.points_per_part, config.flatpack_share, config.stretch)
         for c in CATEGORIES
         if c in counts
         for k in range(counts[c])

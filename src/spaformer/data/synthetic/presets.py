@@ -31,9 +31,10 @@ DEFAULT_QUICKSTART_DIR = Path("data") / "synthetic-quickstart"
 # Category weights by name; "uniform" weighs every category 1.
 WEIGHT_TABLES: dict[str, Mapping[str, int]] = {"paper": PAPER_TEST_COUNTS, "flatpack": FLATPACK_WEIGHTS}
 PROPORTIONS = ("paper", "uniform", "flatpack")
+MAX_STRETCH = 1.0  # factors within e^-1..e^1
 # Fields added after the first release: meta.json records them only when they differ from their
 # default, so that a build of an older preset writes the same bytes as before they existed.
-LATER_FIELDS = {"flatpack_share": 0.0}
+LATER_FIELDS = {"flatpack_share": 0.0, "stretch": 0.0}
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,8 @@ class SynthConfig:
     val, test shares, applied per category. flatpack_share: the probability that a shape of
     Chair, Table, StorageFurniture or Bed comes from the flat-pack generators (0: the classic
     benchmark; any share > 0 also moves every shape to other random streams, see
-    :mod:`spaformer.data.synthetic.builder`).
+    :mod:`spaformer.data.synthetic.builder`). stretch: 0 (none) or the largest |log| of the
+    random per-axis factors every shape is scaled by (:mod:`spaformer.data.synthetic.stretch`).
     """
 
     name: str
@@ -60,6 +62,7 @@ class SynthConfig:
     seed: int = 0
     split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2)
     flatpack_share: float = 0.0
+    stretch: float = 0.0
 
     def __post_init__(self) -> None:
         if self.proportions not in PROPORTIONS:
@@ -81,6 +84,8 @@ class SynthConfig:
                 )
         if not 0.0 <= self.flatpack_share <= 1.0:
             raise ValueError(f"flatpack share must be in [0, 1], got {self.flatpack_share}")
+        if not 0.0 <= self.stretch <= MAX_STRETCH:
+            raise ValueError(f"stretch must be in [0, {MAX_STRETCH}] (largest |log| of a factor), got {self.stretch}")
         if self.num_shapes < len(self.categories):
             raise ValueError(
                 f"number of shapes ({self.num_shapes}) must be at least the number of categories "
@@ -177,6 +182,7 @@ def configure(
     points: int | None = None,
     seed: int | None = None,
     flatpack_share: float | None = None,
+    stretch: float | None = None,
 ) -> SynthConfig:
     """A preset with overrides (the ``spaformer data synth`` options).
 
@@ -205,6 +211,8 @@ def configure(
         changes["seed"] = seed
     if flatpack_share is not None:
         changes["flatpack_share"] = flatpack_share
+    if stretch is not None:
+        changes["stretch"] = stretch
     return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
