@@ -5,8 +5,10 @@
     python docs/results/real-furniture/facing.py DATASET --turn-deeper OUT
 
 Per dataset (a split when given, else every shape) and category: the number of shapes, how many
-of them extend farther along z than along x in their ground-truth assembly (y is up), and the
-median x, y, z extents (normalised shape units). A model can only learn the facing convention of
+of them extend farther along z than along x in their ground-truth assembly (y is up), the
+median x, y, z extents (normalised shape units), how tall the shapes are for their larger
+horizontal side, how shallow for their width, and how many are square in plan (x and z
+extents within 1 %). A model can only learn the facing convention of
 its training sets; ``yaw_turns.py`` measures what a test set with another one costs.
 
 ``--metrics``: the PA of a ``spaformer evaluate`` report on DATASET (its ``metrics.json``) over
@@ -42,6 +44,11 @@ def deeper_than_wide(ext: np.ndarray) -> bool:
     return bool(ext[2] > ext[0])
 
 
+def square_in_plan(ext: np.ndarray, tolerance: float = 0.01) -> int:
+    """How many of the (S, 3) extents have x and z within ``tolerance`` of the larger of the two."""
+    return int((np.abs(ext[:, 2] - ext[:, 0]) < tolerance * ext[:, [0, 2]].max(axis=1)).sum())
+
+
 def extents(dataset: str, split: str | None) -> dict[str, np.ndarray]:
     """Category -> (S, 3) extents along x, y, z of each shape's GT-assembled points."""
     store = open_dataset(dataset)
@@ -55,12 +62,17 @@ def extents(dataset: str, split: str | None) -> dict[str, np.ndarray]:
 
 def print_counts(arg: str) -> None:
     dataset, _, split = arg.partition(":")
-    print(f"\n{arg}\n\n| category | shapes | deeper than wide | median x / y / z |\n|---|---:|---:|---|")
+    print(f"\n{arg}\n\n| category | shapes | deeper than wide | median x / y / z | height / larger "
+          f"horizontal side: 5th pct / median / 95th pct / max | depth / width: 5th pct | square in plan |\n"
+          f"|---|---:|---:|---|---|---:|---:|")
     for category, ext in extents(dataset, split or None).items():
         deeper = int((ext[:, 2] > ext[:, 0]).sum())
         med = np.median(ext, 0)
+        tall = ext[:, 1] / ext[:, [0, 2]].max(axis=1)
+        q = np.quantile(tall, [0.05, 0.5, 0.95])
         print(f"| {category} | {len(ext)} | {deeper} ({100 * deeper / len(ext):.0f} %) | "
-              f"{med[0]:.2f} / {med[1]:.2f} / {med[2]:.2f} |")
+              f"{med[0]:.2f} / {med[1]:.2f} / {med[2]:.2f} | {q[0]:.2f} / {q[1]:.2f} / {q[2]:.2f} / "
+              f"{tall.max():.2f} | {np.quantile(ext[:, 2] / ext[:, 0], 0.05):.2f} | {square_in_plan(ext)} |")
 
 
 def print_pa_by_facing(dataset: str, metrics: str) -> None:
