@@ -15,35 +15,44 @@ from spaformer.data.synthetic.stretch import shape_extents, stretch_factors, str
 
 
 class FixedDraws:
-    """A stand-in for a numpy Generator whose ``uniform`` returns given log factors."""
+    """A stand-in for a numpy Generator whose ``uniform`` returns given draws, one per call."""
 
-    def __init__(self, logs: list[float]):
-        self.logs = np.asarray(logs, dtype=np.float64)
+    def __init__(self, *draws: list[float]):
+        self.draws = [np.asarray(d, dtype=np.float64) for d in draws]
 
     def uniform(self, low: float, high: float, size: int) -> np.ndarray:
-        assert (low, high, size) == (-0.5, 0.5, 3)
-        return self.logs
+        assert (low, high) == (-0.5, 0.5)
+        out = self.draws.pop(0)
+        assert len(out) == size
+        return out
 
 
 def test_factors_are_within_the_amount_and_keep_the_longer_side_along_x():
     rng = np.random.default_rng(0)
-    for _ in range(200):
+    ratios = []
+    for _ in range(400):
         f = stretch_factors(rng, np.array([1.2, 0.7, 0.8]), 0.5)
         assert np.all(f >= np.exp(-0.5) - 1e-12) and np.all(f <= np.exp(0.5) + 1e-12)
-        assert 0.8 * f[2] <= 1.2 * f[0] + 1e-12
+        assert 0.8 * f[2] <= 1.2 * f[0]
+        ratios.append(0.8 * f[2] / (1.2 * f[0]))
+    assert np.mean(np.isclose(ratios, 1.0, atol=0.01)) < 0.05  # no pile-up at square in plan
 
 
-def test_the_shorter_horizontal_factor_is_capped_at_equal_extents():
-    # x 1.0, z 0.8: factors e^-0.5 (x) and e^0.5 (z) would make z 0.8 e^0.5 = 1.32 > x 0.61; z's
-    # factor is capped so that z = x: 0.8 f_z = 1.0 e^-0.5, f_z = 1.25 e^-0.5.
-    f = stretch_factors(FixedDraws([-0.5, 0.2, 0.5]), np.array([1.0, 0.5, 0.8]), 0.5)
-    np.testing.assert_allclose(f, [np.exp(-0.5), np.exp(0.2), 1.25 * np.exp(-0.5)])
-    # Deeper than wide (z 1.0, x 0.8): x is the capped one.
-    f = stretch_factors(FixedDraws([0.5, 0.0, -0.5]), np.array([0.8, 0.5, 1.0]), 0.5)
-    np.testing.assert_allclose(f, [1.25 * np.exp(-0.5), 1.0, np.exp(-0.5)])
-    # Within the order: nothing capped.
+def test_a_draw_that_would_swap_the_horizontal_sides_is_drawn_again():
+    # x 1.0, z 0.8: log factors -0.5 (x) and 0.5 (z) would make z 0.8 e^0.5 = 1.32 > x e^-0.5 = 0.61;
+    # the x and z factors are drawn again (0.1, 0.0: z 0.8 < x 1.1), y keeps its first draw.
+    f = stretch_factors(FixedDraws([-0.5, 0.2, 0.5], [0.1, 0.0]), np.array([1.0, 0.5, 0.8]), 0.5)
+    np.testing.assert_allclose(f, np.exp([0.1, 0.2, 0.0]))
+    # Deeper than wide (z 1.0, x 0.8): x may not outgrow z.
+    f = stretch_factors(FixedDraws([0.5, 0.0, -0.5], [0.0, 0.0]), np.array([0.8, 0.5, 1.0]), 0.5)
+    np.testing.assert_allclose(f, [1.0, 1.0, 1.0])
+    # Within the order: the first draw stands.
     f = stretch_factors(FixedDraws([0.1, -0.3, 0.0]), np.array([1.0, 0.5, 0.5]), 0.5)
     np.testing.assert_allclose(f, np.exp([0.1, -0.3, 0.0]))
+    # Every draw swaps: x and z end with one factor (the last x draw), so the order stays.
+    swaps = [[-0.5, 0.0, 0.5]] + [[-0.5, 0.5]] * 16
+    f = stretch_factors(FixedDraws(*swaps), np.array([1.0, 0.5, 0.8]), 0.5)
+    np.testing.assert_allclose(f, np.exp([-0.5, 0.0, -0.5]))
     with pytest.raises(ValueError, match="stretch amount must be >= 0"):
         stretch_factors(np.random.default_rng(0), np.ones(3), -0.1)
 
@@ -77,15 +86,16 @@ def test_a_stretched_shape_is_a_scaled_copy_of_the_unstretched_one():
 
 
 def test_stretch_parts_gives_up_on_ambiguous_copies():
-    # Two copies of a 1 x 0.1 x 0.6 plate: any stretch that brings z near x makes their frame
-    # ambiguous; with x factor e^-1 and z factor capped at the x extent (0.6 f_z <= e^-1) a square
-    # is reachable, and here every draw of a degenerate generator gives it.
+    # Two copies of a 1 x 0.1 x 0.6 plate; every draw of this degenerate generator stretches z to
+    # exactly x's extent (allowed: no swap), which makes the copies' frame ambiguous (a square
+    # plate), so after STRETCH_ATTEMPTS draws the parts come back unstretched.
     plate = pr.box((1.0, 0.1, 0.6))
     parts = [Part("p", plate.moved((0, 0, 0)), "p"), Part("p", plate.moved((0, 1, 0)), "p")]
 
     class Square:
         def uniform(self, low: float, high: float, size: int) -> np.ndarray:
-            return np.array([-1.0, 0.0, 1.0])  # z capped: 0.6 f_z = e^-1: a square plate
+            square = [np.log(1.0), 0.0, np.log(1 / 0.6)]  # z 0.6 -> 1.0 = x: a square plate
+            return np.array(square if size == 3 else [square[0], square[2]])
 
     assert stretch_parts(parts, Square(), 1.0) is parts
     assert stretch_parts(parts, np.random.default_rng(0), 0.0) is parts

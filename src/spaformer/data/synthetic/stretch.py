@@ -10,8 +10,9 @@ flags, contacts) is built from the stretched meshes by the same code as always.
 
 One convention is kept: the generators lay a shape's long horizontal side along x (tables,
 storage; docs/synthetic.md) and nothing in the model's input says which way an object faces, so a
-stretch never swaps which of the x and z extents is larger (it may make them equal: square
-tables). Frames: y up, as the generators'.
+stretch never swaps which of the x and z extents is larger: a draw that would is drawn again
+(the first rule, at commit b5ed66c, capped the factor instead, which made many shapes exactly
+square in plan). Frames: y up, as the generators'.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from spaformer.data.synthetic.parts import Part, ambiguous_copies
 
 STRETCH_ATTEMPTS = 8
+ORDER_ATTEMPTS = 16
 
 
 def shape_extents(parts: list[Part]) -> np.ndarray:
@@ -30,19 +32,21 @@ def shape_extents(parts: list[Part]) -> np.ndarray:
 
 
 def stretch_factors(rng: np.random.Generator, extents: np.ndarray, amount: float) -> np.ndarray:
-    """Per-axis factors (3,) with ``log f`` uniform in ``[-amount, amount]``, the factor of the
-    shorter horizontal axis (x or z) then capped so that its stretched extent stays at most the
-    longer one's (``extents``: the shape's (3,) extents before stretching)."""
+    """Per-axis factors (3,) with ``log f`` uniform in ``[-amount, amount]``, drawn again (the x and
+    z factors, up to :data:`ORDER_ATTEMPTS` times) while they would make the shorter horizontal
+    side (x or z) of a shape with ``extents`` (3,) the longer one; after that, x and z get the
+    same factor. So the factors keep the facing without piling shapes up at square."""
     if amount < 0:
         raise ValueError(f"stretch amount must be >= 0, got {amount!r}")
     f = np.exp(rng.uniform(-amount, amount, size=3))
     ex, ez = float(extents[0]), float(extents[2])
     if ex <= 0 or ez <= 0:
         return f
-    if ez <= ex:
-        f[2] = min(f[2], f[0] * ex / ez)
-    else:
-        f[0] = min(f[0], f[2] * ez / ex)
+    for _ in range(ORDER_ATTEMPTS):
+        if (ez * f[2] <= ex * f[0]) == (ez <= ex):
+            return f
+        f[0], f[2] = np.exp(rng.uniform(-amount, amount, size=2))
+    f[2] = f[0]
     return f
 
 
