@@ -42,7 +42,8 @@ def test_synth_builds_and_prints_statistics(tmp_path, capsys):
 
 def test_synth_stretch_is_recorded_and_checked(tmp_path, capsys):
     out = tmp_path / "s"
-    assert main(["data", "synth", *SMALL, "--stretch", "0.4", "--out", str(out), "--quiet"]) == 0
+    assert main(["data", "synth", *SMALL, "--stretch", "0.4", "--out", str(out)]) == 0
+    assert "32 points per part, stretched by up to x1.49 per axis)" in capsys.readouterr().out  # e^0.4
     assert json.loads((out / "meta.json").read_text())["source"]["config"]["stretch"] == 0.4
     err = _error(capsys, ["data", "synth", *SMALL, "--stretch", "1.5", "--out", str(tmp_path / "bad")])
     assert "stretch must be in [0, 1.0]" in err and "1.5" in err

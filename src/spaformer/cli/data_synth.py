@@ -10,6 +10,7 @@ any packed dataset.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -54,6 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--stretch",
         type=float,
         default=None,
+        metavar="S",
         help="scale every shape by a random factor per axis, log-uniform in [-S, S] (e.g. 0.35: "
         "x0.70..x1.42), keeping the longer horizontal side along x (default: 0, none; "
         "docs/synthetic.md)",
@@ -147,9 +149,10 @@ def run_synth(args: argparse.Namespace) -> int:
     )
     elapsed = time.perf_counter() - start
     size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    stretch = f", stretched by up to x{math.exp(config.stretch):.2f} per axis" if config.stretch > 0 else ""
     print(
         f"wrote {path}: {config.num_shapes} shapes ({config.name} preset, seed {config.seed}, "
-        f"{config.points_per_part} points per part) in {elapsed:.1f} s with {workers} workers, "
+        f"{config.points_per_part} points per part{stretch}) in {elapsed:.1f} s with {workers} workers, "
         f"{size / 2**20:.1f} MiB"
     )
     if not args.quiet:
