@@ -23,14 +23,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import torch
+from yaw_turns import quarter_turn_about_vertical
 
 from spaformer.data.store import open_dataset, write_dataset
-from spaformer.geometry.rotation import axis_angle_to_quat, turn_assembly
+from spaformer.geometry.rotation import turn_assembly
 
 
 def shape_extents(assembly) -> np.ndarray:
@@ -39,9 +40,9 @@ def shape_extents(assembly) -> np.ndarray:
     return pts.max(0) - pts.min(0)
 
 
-def deeper_than_wide(ext: np.ndarray) -> bool:
-    """True when a shape extends farther along z than along x."""
-    return bool(ext[2] > ext[0])
+def deeper_than_wide(ext: np.ndarray) -> np.ndarray:
+    """Whether shapes with extents (..., 3) extend farther along z than along x: (...,) bool."""
+    return ext[..., 2] > ext[..., 0]
 
 
 def square_in_plan(ext: np.ndarray, tolerance: float = 0.01) -> int:
@@ -66,7 +67,7 @@ def print_counts(arg: str) -> None:
           f"horizontal side: 5th pct / median / 95th pct / max | depth / width: 5th pct | square in plan |\n"
           f"|---|---:|---:|---|---|---:|---:|")
     for category, ext in extents(dataset, split or None).items():
-        deeper = int((ext[:, 2] > ext[:, 0]).sum())
+        deeper = int(deeper_than_wide(ext).sum())
         med = np.median(ext, 0)
         tall = ext[:, 1] / ext[:, [0, 2]].max(axis=1)
         q = np.quantile(tall, [0.05, 0.5, 0.95])
@@ -79,8 +80,8 @@ def print_pa_by_facing(dataset: str, metrics: str) -> None:
     """PA (micro over parts) of the report's shapes, deeper than wide or not."""
     store = open_dataset(dataset)
     counts = {True: [0, 0, 0], False: [0, 0, 0]}  # shapes, parts, correct parts
-    for shape in json.loads(open(metrics).read())["shapes"]:
-        key = deeper_than_wide(shape_extents(store[store.index_of(shape["shape_id"])]))
+    for shape in json.loads(Path(metrics).read_text())["shapes"]:
+        key = bool(deeper_than_wide(shape_extents(store[store.index_of(shape["shape_id"])])))
         counts[key][0] += 1
         counts[key][1] += shape["n_parts"]
         counts[key][2] += shape["n_correct"]
@@ -93,8 +94,7 @@ def print_pa_by_facing(dataset: str, metrics: str) -> None:
 def write_turned_copy(dataset: str, out: str) -> None:
     """DATASET with every shape deeper than wide turned +90 degrees about y through the origin."""
     store = open_dataset(dataset)
-    turn = axis_angle_to_quat(torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64),
-                              torch.tensor(math.pi / 2, dtype=torch.float64))
+    turn = quarter_turn_about_vertical(1).double()
     records, turned = [], []
     for i in range(len(store)):
         a = store[i]
