@@ -40,6 +40,19 @@ def test_part_counts_of_the_synthetic_distribution_lie_in_its_range():
     assert len(counts) >= 40 and counts.min() >= 2 and counts.max() <= 20
 
 
+def test_the_general_sizes_differ_by_one_feedback_pass_only():
+    from dataclasses import replace
+
+    from benchlib import make_model, model_config
+
+    plain, grown = model_config("general"), model_config("general-feedback1")
+    assert (plain.feedback_passes, grown.feedback_passes) == (0, 1)
+    assert replace(grown, feedback_passes=0) == plain
+    extra = {n for n, _ in make_model("general-feedback1").named_parameters()} - \
+        {n for n, _ in make_model("general").named_parameters()}
+    assert extra and all(n.startswith("feedback.0.") for n in extra)
+
+
 def test_train_step_quick(tmp_path, tiny_dataset_dir):
     import bench_train_step
 

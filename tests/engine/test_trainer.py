@@ -239,3 +239,57 @@ def test_grow_layers_starts_a_deeper_model_from_a_shallower_checkpoint(tiny_data
     assert not (tmp_path / "post3").exists()
     with pytest.raises(ConfigError, match="train.grow_layers needs train.init_from"):
         tiny_config(tiny_dataset, tmp_path / "none", "train.grow_layers=true").validate()
+
+
+def test_grow_feedback_adds_pose_feedback_passes_to_trained_weights(tiny_dataset, tmp_path):
+    import torch
+
+    from spaformer.engine.checkpoint import CheckpointError, load_checkpoint, load_training_state
+    from spaformer.engine.config import ConfigError
+
+    first = Trainer(tiny_config(tiny_dataset, tmp_path / "first", "train.epochs=1"), log=lambda s: None).fit()
+    start = str(first.last_checkpoint)
+    parent = load_checkpoint(first.last_checkpoint).state_dict
+    with pytest.raises(CheckpointError, match=r"feedback_passes: 0 there, 1 here\) \(train.grow_feedback=true adds"):
+        Trainer(tiny_config(tiny_dataset, tmp_path / "plain", "model.feedback_passes=1", f"train.init_from={start}"),
+                log=lambda s: None).fit()
+    assert not (tmp_path / "plain").exists()
+    logs: list[str] = []
+    grown = Trainer(tiny_config(tiny_dataset, tmp_path / "grown", "train.epochs=1", "optim.lr=1e-9",
+                                "model.feedback_passes=1", f"train.init_from={start}", "train.grow_feedback=true",
+                                "optim.grown_lr_factor=10"),
+                    log=logs.append).fit()
+    child = load_checkpoint(grown.last_checkpoint)
+    assert child.model_config["feedback_passes"] == 1
+    assert child.meta["init_from"]["feedback_passes"] == 0
+    assert any("0 trained feedback passes + 1 that change nothing yet" in s for s in logs)
+    learned = [k for k in parent if "running_" not in k and "num_batches" not in k]  # not BN stats
+    assert all(torch.allclose(child.state_dict[k], parent[k], atol=1e-6) for k in learned)
+    assert torch.allclose(child.state_dict["feedback.0.head.rotation.bias"], parent["head.rotation.bias"], atol=1e-6)
+    # the grown pass's embedding learns at 10 x optim.lr (its copied encoder and head at optim.lr),
+    # in a second parameter group that survives --resume
+    groups = load_training_state(grown.last_checkpoint)["optimizer"]["param_groups"]
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"])
+    feedback = [k for k in child.state_dict if k.startswith("feedback.0.embed.")]
+    assert len(groups[1]["params"]) == len(feedback)
+    Trainer(tiny_config(tiny_dataset, tmp_path / "grown", "train.epochs=2", "optim.lr=1e-9",
+                        "model.feedback_passes=1", f"train.init_from={start}", "train.grow_feedback=true",
+                        "optim.grown_lr_factor=10"), resume=True, log=lambda s: None).fit()
+    resumed = load_training_state(grown.last_checkpoint)["optimizer"]["param_groups"]
+    assert [len(g["params"]) for g in resumed] == [len(g["params"]) for g in groups]
+    # a checkpoint saved before feedback_passes existed reads as 0 passes (the config's default)
+    meta_path = first.last_checkpoint / "checkpoint.json"
+    old = tmp_path / "old"
+    import shutil
+    shutil.copytree(first.last_checkpoint, old)
+    meta = json.loads(meta_path.read_text())
+    del meta["model"]["config"]["feedback_passes"]
+    (old / "checkpoint.json").write_text(json.dumps(meta))
+    again = Trainer(tiny_config(tiny_dataset, tmp_path / "again", "train.epochs=1", f"train.init_from={old}"),
+                    log=lambda s: None).fit()
+    assert load_checkpoint(again.last_checkpoint).meta["init_from"]["checkpoint"] == str(old)
+    with pytest.raises(CheckpointError, match=r"feedback_passes: 1 there, 0 here\) \(train.grow_feedback lets"):
+        Trainer(tiny_config(tiny_dataset, tmp_path / "fewer", f"train.init_from={grown.last_checkpoint}",
+                            "train.grow_feedback=true"), log=lambda s: None).fit()
+    with pytest.raises(ConfigError, match="train.grow_feedback needs train.init_from"):
+        tiny_config(tiny_dataset, tmp_path / "none", "train.grow_feedback=true").validate()

@@ -121,15 +121,22 @@ class DataConfig:
 @dataclass
 class OptimConfig:
     """Adam with a step decay: ``lr * decay_factor ** (epoch // decay_every)`` (the paper: 1.5e-4,
-    x0.8 every 80 epochs)."""
+    x0.8 every 80 epochs). grown_lr_factor: the learning rate of the fresh parameters that
+    ``train.grow_layers`` (the new layers) or ``train.grow_feedback`` (the new passes' feedback
+    embeddings; their encoders and heads are copies of trained ones) add to the
+    ``train.init_from`` weights is ``lr`` times this (1: the same rate; they start from nothing
+    learned, the others from a trained model that a fine-tune's small ``lr`` should not shake)."""
 
     lr: float = 1.5e-4
     weight_decay: float = 0.0
     decay_every: int = 80
     decay_factor: float = 0.8
     grad_clip: float | None = 1.0
+    grown_lr_factor: float = 1.0
 
     def validate(self) -> None:
+        if not 0 < self.grown_lr_factor < float("inf"):
+            raise ConfigError(f"optim.grown_lr_factor must be a finite number > 0, got {self.grown_lr_factor}")
         if not 0 < self.lr < float("inf"):
             raise ConfigError(f"optim.lr must be a finite number > 0, got {self.lr}")
         if self.weight_decay < 0:
@@ -180,6 +187,10 @@ class TrainConfig:
     run, its config otherwise the same: the extra layers are appended and start as identities,
     so the deeper model first predicts exactly what the checkpoint did
     (:mod:`spaformer.models.growth`; pre-norm models only).
+    grow_feedback: let ``init_from`` have fewer pose feedback passes (``model.feedback_passes``)
+    than this run, its config otherwise the same: each new pass starts as a copy of the one
+    before with a zero feedback embedding, so the model first predicts exactly what the
+    checkpoint did (:mod:`spaformer.models.pose_feedback`).
     """
 
     epochs: int = 800
@@ -195,6 +206,7 @@ class TrainConfig:
     snapshot_every: int | None = None
     init_from: str | None = None
     grow_layers: bool = False
+    grow_feedback: bool = False
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -224,6 +236,10 @@ class TrainConfig:
             raise ConfigError(f"train.grow_layers must be true or false, got {self.grow_layers!r}")
         if self.grow_layers and self.init_from is None:
             raise ConfigError("train.grow_layers needs train.init_from (the checkpoint with fewer layers)")
+        if not isinstance(self.grow_feedback, bool):
+            raise ConfigError(f"train.grow_feedback must be true or false, got {self.grow_feedback!r}")
+        if self.grow_feedback and self.init_from is None:
+            raise ConfigError("train.grow_feedback needs train.init_from (the checkpoint with fewer feedback passes)")
 
 
 @dataclass

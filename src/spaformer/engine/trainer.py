@@ -61,6 +61,7 @@ from spaformer.engine.ordering import (
 from spaformer.engine.rundir import prepare_run_dir
 from spaformer.engine.speed import adam_options, configure_step
 from spaformer.models.growth import deepened_state
+from spaformer.models.pose_feedback import with_feedback_passes
 from spaformer.models.registry import build_model
 from spaformer.safety import DirLock
 from spaformer.scoring.losses import LossWeights, assembly_loss
@@ -177,19 +178,25 @@ def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
     os.replace(tmp, path)
 
 
-def initial_weights(spec: str, model_name: str, model_config: Any,
-                    grow_layers: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: bool = False,
+                    grow_feedback: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights of ``train.init_from`` (a checkpoint, run directory or shipped name) for a run
     whose model is ``model_name`` with ``model_config``, and where they came from (``checkpoint``:
     the shipped name or the directory given, ``step``: the updates they had, ``data``: their
     training data's content hash, ``num_layers``: theirs when the run has more (``grow_layers``),
-    and ``init_from``: their own record when they were trained on from other weights in turn).
+    ``feedback_passes``: theirs when the run has more (``grow_feedback``), and ``init_from``: their
+    own record when they were trained on from other weights in turn).
 
-    Raises CheckpointError when the checkpoint's model or any of its config entries differs; with
-    ``grow_layers`` the checkpoint may have fewer ``num_layers`` (the run's model adds layers that
-    start as identities: :func:`spaformer.models.growth.deepened_state`), never more.
+    The checkpoint's model config is read with the defaults of today's config class (a config
+    entry added since it was saved has its default). Raises CheckpointError when the checkpoint's
+    model or any of its config entries differs; with ``grow_layers`` the checkpoint may have fewer
+    ``num_layers`` (the run's model adds layers that start as identities:
+    :func:`spaformer.models.growth.deepened_state`), with ``grow_feedback`` fewer
+    ``feedback_passes`` (new passes start as copies that change nothing:
+    :func:`spaformer.models.pose_feedback.with_feedback_passes`), never more.
     """
     from spaformer.engine.weights import init_from_record, resolve_weights, shipped_label
+    from spaformer.models.registry import make_model_config
 
     loaded = ckpt.load_checkpoint(resolve_weights(spec))
     want = json.loads(json.dumps(ckpt.model_meta(model_name, model_config)))
@@ -197,16 +204,25 @@ def initial_weights(spec: str, model_name: str, model_config: Any,
     if have["name"] != want["name"]:
         raise ckpt.CheckpointError(f"train.init_from {spec}: a {have['name']!r} checkpoint, but this run trains "
                                    f"{want['name']!r}")
+    have["config"] = json.loads(json.dumps(ckpt.model_meta(have["name"], make_model_config(have["name"],
+                                                                                           have["config"]))))["config"]
     keys = sorted(set(want["config"]) | set(have["config"]))
     fewer = _fewer_layers(have["config"], want["config"])
     deeper = grow_layers and fewer
+    fewer_passes = _fewer(have["config"], want["config"], "feedback_passes")
+    more_passes = grow_feedback and fewer_passes
     differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
-              if have["config"].get(k) != want["config"].get(k) and not (deeper and k == "num_layers")]
+              if have["config"].get(k) != want["config"].get(k) and not (deeper and k == "num_layers")
+              and not (more_passes and k == "feedback_passes")]
     if differ:
-        if grow_layers:
-            hint = " (train.grow_layers lets the checkpoint have fewer num_layers, nothing else)"
+        if grow_layers or grow_feedback:
+            lets = [f"fewer {k}" for k, on in (("num_layers", grow_layers), ("feedback_passes", grow_feedback)) if on]
+            hint = f" (train.grow_{'layers' if grow_layers else 'feedback'} lets the checkpoint have " \
+                   + " and ".join(lets) + ", nothing else)"
         elif fewer:
             hint = " (train.grow_layers=true adds the missing layers as identities)"
+        elif fewer_passes:
+            hint = " (train.grow_feedback=true adds the missing feedback passes as copies that change nothing)"
         else:
             hint = ""
         raise ckpt.CheckpointError(f"train.init_from {spec}: its model config differs from this run's ("
@@ -218,15 +234,55 @@ def initial_weights(spec: str, model_name: str, model_config: Any,
               "data": (loaded.meta.get("data") or {}).get("hash")}
     if deeper:
         source["num_layers"] = have["config"]["num_layers"]
+    if more_passes:
+        source["feedback_passes"] = have["config"]["feedback_passes"]
     if init_from_record(loaded.meta) is not None:  # they were trained on from others in turn
         source["init_from"] = init_from_record(loaded.meta)
     return loaded.state_dict, source
 
 
+def grown_parameter_names(model: nn.Module, init_source: dict[str, Any] | None) -> set[str]:
+    """Names of ``model``'s parameters that start from nothing learned, by its ``init_from``
+    record: encoder layers past its ``num_layers`` (``train.grow_layers``) and the feedback
+    embeddings of passes past its ``feedback_passes`` (``train.grow_feedback``; a new pass's
+    encoder and head are copies of trained ones). Empty without such a record."""
+    from spaformer.models.transformer import TransformerEncoder
+
+    if not init_source:
+        return set()
+    prefixes: list[str] = []
+    if "num_layers" in init_source:
+        for path, module in model.named_modules():
+            if isinstance(module, TransformerEncoder):
+                prefixes += [f"{path}.layers.{i}." for i in range(int(init_source["num_layers"]), len(module.layers))]
+    if "feedback_passes" in init_source:
+        passes = len(getattr(model, "feedback", ()))
+        prefixes += [f"feedback.{i}.embed." for i in range(int(init_source["feedback_passes"]), passes)]
+    return {name for name, _ in model.named_parameters() if name.startswith(tuple(prefixes))} if prefixes else set()
+
+
+def parameter_groups(model: nn.Module, lr: float, grown_lr_factor: float,
+                     init_source: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The optimizer's parameter groups: one at ``lr``, and when ``grown_lr_factor`` is not 1 and
+    the run grew the model (:func:`grown_parameter_names`), the fresh parameters at ``lr *
+    grown_lr_factor`` in a second group (the step decay scales both)."""
+    grown = grown_parameter_names(model, init_source) if grown_lr_factor != 1 else set()
+    named = list(model.named_parameters())
+    groups = [{"params": [p for n, p in named if n not in grown], "lr": lr}]
+    if grown:
+        groups.append({"params": [p for n, p in named if n in grown], "lr": lr * grown_lr_factor})
+    return groups
+
+
+def _fewer(have: dict[str, Any], want: dict[str, Any], key: str) -> bool:
+    """Whether a checkpoint's model config ``have`` has a smaller integer ``key`` than ``want``."""
+    a, b = have.get(key), want.get(key)
+    return isinstance(a, int) and isinstance(b, int) and a < b
+
+
 def _fewer_layers(have: dict[str, Any], want: dict[str, Any]) -> bool:
     """Whether a checkpoint's model config ``have`` has fewer transformer layers than ``want``."""
-    a, b = have.get("num_layers"), want.get("num_layers")
-    return isinstance(a, int) and isinstance(b, int) and a < b
+    return _fewer(have, want, "num_layers")
 
 
 def _subset(ds: AssemblyDataset, limit: int | None) -> torch.utils.data.Dataset:
@@ -314,7 +370,7 @@ class Trainer:
         model_cfg = cfg.model_config()
         # Bad starting weights fail before the run directory is made too.
         init_weights, init_source = (initial_weights(cfg.train.init_from, cfg.model_name(), model_cfg,
-                                                     cfg.train.grow_layers)
+                                                     cfg.train.grow_layers, cfg.train.grow_feedback)
                                      if cfg.train.init_from and not self.resume else (None, None))
         order_model = self._order_model(log=ctx.is_main)
         self._prepare_run_dir(ctx, store)
@@ -324,14 +380,22 @@ class Trainer:
             grown: dict[str, tuple[int, int]] = {}
             if "num_layers" in init_source:
                 init_weights, grown = deepened_state(init_weights, model)
+            if "feedback_passes" in init_source:
+                init_weights, had = with_feedback_passes(init_weights, model)
+                grown["feedback"] = (had, model_cfg.feedback_passes)
             model.load_state_dict(init_weights)
             if ctx.is_main:
-                deeper = "".join(f"; {path}: {a} trained layers + {b - a} identity layers"
+                deeper = "".join(f"; {path}: {a} trained layers + {b - a} identity layers" if path != "feedback"
+                                 else f"; {a} trained feedback passes + {b - a} that change nothing yet"
                                  for path, (a, b) in grown.items())
                 self.log(f"starting from the weights of {init_source['checkpoint']} "
                          f"(after {init_source['step']} updates{deeper})")
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay,
-                                     **adam_options(device))
+        last_dir = self.run_dir / "checkpoints" / "last"
+        resumed = ckpt.load_checkpoint(last_dir) if self.resume else None
+        if resumed is not None:  # the run's own record of what it started from (its grown parameters)
+            init_source = resumed.meta.get("init_from")
+        optimizer = torch.optim.Adam(parameter_groups(model, cfg.optim.lr, cfg.optim.grown_lr_factor, init_source),
+                                     lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay, **adam_options(device))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
         weights = LossWeights(cfg.loss.translation, cfg.loss.rotation, cfg.loss.shape)
         matched = bool(getattr(model, "matching_in_loss", True))
@@ -342,10 +406,9 @@ class Trainer:
         history: list[dict[str, Any]] = []
         start_epoch, step = 0, 0
         best: dict[str, Any] | None = None
-        last_dir = self.run_dir / "checkpoints" / "last"
         guard = DivergenceGuard(last_dir)
-        if self.resume:
-            loaded = ckpt.load_checkpoint(last_dir)
+        if resumed is not None:
+            loaded = resumed
             model.load_state_dict(loaded.state_dict)
             state = ckpt.load_training_state(last_dir)
             optimizer.load_state_dict(state["optimizer"])
@@ -355,7 +418,6 @@ class Trainer:
             step = int(loaded.meta["step"])
             history = list(loaded.meta.get("history", []))
             best = loaded.meta.get("best")
-            init_source = loaded.meta.get("init_from")
             guard = DivergenceGuard.from_checkpoint(last_dir, loaded.meta)
             if ctx.is_main:
                 self.log(f"resuming {self.run_dir} after epoch {start_epoch} (step {step})")

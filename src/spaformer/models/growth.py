@@ -34,6 +34,19 @@ def encoder_layer_count(state: dict[str, Tensor], prefix: str) -> int:
     return max(found) + 1 if found else 0
 
 
+def check_trained_fits(trained: dict[str, Tensor], own: dict[str, Tensor]) -> None:
+    """Check that a model whose state is ``own`` has every tensor of the ``trained`` weights, each
+    of the same shape (it may have more: what a grow option adds). Raises ValueError naming the
+    first tensors it lacks or the first of another shape."""
+    extra = sorted(set(trained) - set(own))
+    if extra:
+        raise ValueError(f"the trained weights have tensors this model lacks: {', '.join(extra[:3])}")
+    for key, value in trained.items():
+        if tuple(value.shape) != tuple(own[key].shape):
+            raise ValueError(f"{key}: shape {tuple(value.shape)} in the trained weights, "
+                             f"{tuple(own[key].shape)} in this model")
+
+
 def deepened_state(trained: dict[str, Tensor],
                    model: nn.Module) -> tuple[dict[str, Tensor], dict[str, tuple[int, int]]]:
     """A state dict for ``model``: the ``trained`` weights, and for every encoder layer that they
@@ -46,13 +59,7 @@ def deepened_state(trained: dict[str, Tensor],
     would have to grow.
     """
     own = model.state_dict()
-    extra = sorted(set(trained) - set(own))
-    if extra:
-        raise ValueError(f"the trained weights have tensors this model lacks: {', '.join(extra[:3])}")
-    for key, value in trained.items():
-        if tuple(value.shape) != tuple(own[key].shape):
-            raise ValueError(f"{key}: shape {tuple(value.shape)} in the trained weights, "
-                             f"{tuple(own[key].shape)} in this model")
+    check_trained_fits(trained, own)
     grown: dict[str, tuple[int, int]] = {}
     allowed_missing: set[str] = set()
     state = dict(own)
@@ -78,4 +85,4 @@ def deepened_state(trained: dict[str, Tensor],
     return state, grown
 
 
-__all__ = ["IDENTITY_ZEROED", "deepened_state", "encoder_layer_count"]
+__all__ = ["IDENTITY_ZEROED", "check_trained_fits", "deepened_state", "encoder_layer_count"]

@@ -4,7 +4,9 @@ Read top to bottom: part features from a shared PointNet (packed valid parts onl
 knowledge enhancement (OEnc, SEnc one-hots concatenated, then a linear map to d_model; REnc as a
 rotary embedding inside every attention layer) -> one of two generators -> a shared pose head.
 
-- **parallel**: an L-layer transformer encoder over the part tokens, poses of all parts at once.
+- **parallel**: an L-layer transformer encoder over the part tokens, poses of all parts at once;
+  optionally followed by ``feedback_passes`` passes that see the poses of the pass before and
+  place every part again (:mod:`spaformer.models.pose_feedback`).
 - **autoregressive** (the paper's eq. 4): the sequence is ``[prompt | steps]``. The prompt holds all
   part tokens (bidirectional among themselves: the global context of the object). Step k's input is
   ``phi1(z_{k-1}) ⊕ phi2(v_k)`` (d/2 each), where ``z_{k-1}`` embeds the pose of the previous step
@@ -26,6 +28,7 @@ from torch import Tensor, nn
 from spaformer.data.batch import AssemblyBatch, pad_packed
 from spaformer.models.encodings import one_hot_encoding
 from spaformer.models.pointnet import PointNetEncoder
+from spaformer.models.pose_feedback import FeedbackPass, part_half_extents
 from spaformer.models.pose_head import PoseHead
 from spaformer.models.registry import register_model
 from spaformer.models.transformer import TransformerConfig, TransformerEncoder, padding_mask
@@ -35,7 +38,8 @@ GENERATORS = ("parallel", "autoregressive")
 
 @dataclass(frozen=True)
 class SPAFormerConfig:
-    """Sizes and switches of SPAFormer. The paper: d_model 512, 6 layers; the published code 256."""
+    """Sizes and switches of SPAFormer. The paper: d_model 512, 6 layers; the published code 256.
+    feedback_passes: pose feedback passes after the parallel generator (0: none, the paper's model)."""
 
     max_parts: int = 20
     pointnet_widths: tuple[int, ...] = (64, 128, 256)
@@ -50,12 +54,19 @@ class SPAFormerConfig:
     symmetry_encoding: bool = True
     relation_encoding: bool = True
     generator: str = "parallel"
+    feedback_passes: int = 0
 
     def __post_init__(self) -> None:
         if self.generator not in GENERATORS:
             raise ValueError(f"unknown generator {self.generator!r}; choose from {', '.join(GENERATORS)}")
         if self.max_parts < 1 or self.feature_dim < 1:
             raise ValueError("max_parts and feature_dim must be positive")
+        if isinstance(self.feedback_passes, bool) or not isinstance(self.feedback_passes, int) \
+                or self.feedback_passes < 0:
+            raise ValueError(f"feedback_passes must be an integer >= 0, got {self.feedback_passes!r}")
+        if self.feedback_passes and self.generator != "parallel":
+            raise ValueError("feedback_passes needs the parallel generator (the autoregressive one feeds "
+                             "each step the pose before it already)")
         if self.d_model % 2:
             raise ValueError(f"d_model must be even (the autoregressive inputs are d/2 + d/2), got {self.d_model}")
         object.__setattr__(self, "pointnet_widths", tuple(int(w) for w in self.pointnet_widths))
@@ -96,6 +107,7 @@ class SPAFormer(nn.Module):
         self.tokenizer = PartTokenizer(cfg)
         self.encoder = TransformerEncoder(cfg.transformer())
         self.head = PoseHead(cfg.d_model)
+        self.feedback = nn.ModuleList(FeedbackPass(cfg.transformer()) for _ in range(cfg.feedback_passes))
         if cfg.generator == "autoregressive":
             half = cfg.d_model // 2
             self.pose_embed = nn.Sequential(nn.Linear(7, cfg.d_model), nn.ReLU(inplace=True),
@@ -128,7 +140,12 @@ class SPAFormer(nn.Module):
         tokens, mask = pad_packed(self.tokenizer(batch), batch.part_offsets)
         if self.cfg.generator == "parallel":
             positions = torch.arange(tokens.shape[1], device=tokens.device).expand(tokens.shape[0], -1)
-            out = self.head(self.encoder(tokens, positions, padding_mask(mask)))
+            allowed = padding_mask(mask)
+            out = self.head(self.encoder(tokens, positions, allowed))
+            if len(self.feedback):
+                extents, _ = pad_packed(part_half_extents(batch.input_points), batch.part_offsets)
+                for feedback_pass in self.feedback:
+                    out = feedback_pass(tokens, out, extents, positions, allowed)
             return out[mask]
         gt, _ = pad_packed(batch.poses, batch.part_offsets)
         return self._decode_steps(tokens, mask, gt)[mask]
