@@ -283,11 +283,16 @@ def test_grow_feedback_adds_pose_feedback_passes_to_trained_weights(tiny_dataset
     import shutil
     shutil.copytree(first.last_checkpoint, old)
     meta = json.loads(meta_path.read_text())
-    del meta["model"]["config"]["feedback_passes"]
+    del meta["model"]["config"]["feedback_passes"], meta["model"]["config"]["feedback_shrink"]
     (old / "checkpoint.json").write_text(json.dumps(meta))
     again = Trainer(tiny_config(tiny_dataset, tmp_path / "again", "train.epochs=1", f"train.init_from={old}"),
                     log=lambda s: None).fit()
     assert load_checkpoint(again.last_checkpoint).meta["init_from"]["checkpoint"] == str(old)
+    # feedback_shrink changes no weight: trained weights train on with another value
+    shrunk = Trainer(tiny_config(tiny_dataset, tmp_path / "shrunk", "train.epochs=1", "model.feedback_passes=1",
+                                 "model.feedback_shrink=0.3", f"train.init_from={grown.last_checkpoint}"),
+                     log=lambda s: None).fit()
+    assert load_checkpoint(shrunk.last_checkpoint).model_config["feedback_shrink"] == 0.3
     with pytest.raises(CheckpointError, match=r"feedback_passes: 1 there, 0 here\) \(train.grow_feedback lets"):
         Trainer(tiny_config(tiny_dataset, tmp_path / "fewer", f"train.init_from={grown.last_checkpoint}",
                             "train.grow_feedback=true"), log=lambda s: None).fit()

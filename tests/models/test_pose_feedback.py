@@ -7,6 +7,8 @@ from spaformer.models.pose_feedback import (
     feedback_features,
     feedback_pass_count,
     part_half_extents,
+    random_shrink_factors,
+    shrink_toward_centroid,
     with_feedback_passes,
 )
 from spaformer.models.spaformer import SPAFormer, SPAFormerConfig
@@ -88,3 +90,47 @@ def test_feedback_options_are_checked():
     partial = {k: v for k, v in trained(0).state_dict().items() if not k.startswith("head.")}
     with pytest.raises(ValueError, match="lack head.mlp.0.weight, which feedback.0.head.mlp.0.weight starts"):
         with_feedback_passes(partial, tiny(1))  # a pass copies the head the weights lack
+
+
+def test_shrink_toward_centroid_by_hand():
+    # shape 0: parts at x = 0 and x = 2 (mean 1) and a padded row; factor 0.5 -> x = 0.5 and 1.5
+    poses = torch.zeros(2, 3, 7)
+    poses[..., 3] = 1.0
+    poses[0, 0, :3] = torch.tensor([0.0, 4.0, 0.0])
+    poses[0, 1, :3] = torch.tensor([2.0, 4.0, 0.0])
+    poses[0, 2, :3] = torch.tensor([9.0, 9.0, 9.0])  # padding: left alone
+    poses[1, :, :3] = torch.tensor([[1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    valid = torch.tensor([[True, True, False], [True, True, True]])
+    out = shrink_toward_centroid(poses, valid, torch.tensor([0.5, 1.0]))
+    assert torch.allclose(out[0, :2, :3], torch.tensor([[0.5, 4.0, 0.0], [1.5, 4.0, 0.0]]))
+    assert torch.equal(out[0, 2], poses[0, 2]) and torch.equal(out[1], poses[1])  # factor 1: unchanged
+    assert torch.equal(out[..., 3:], poses[..., 3:])
+
+
+def test_random_shrink_factors_leave_about_half_the_shapes_alone():
+    torch.manual_seed(0)
+    factors = random_shrink_factors(4000, 0.4, torch.device("cpu"))
+    ones = (factors == 1).float().mean()
+    assert 0.45 < ones < 0.55 and factors.min() >= 0.6 and factors.max() <= 1
+
+
+def test_feedback_shrink_acts_in_training_only(make_batch):
+    torch.manual_seed(3)
+    model = tiny(1, feedback_shrink=0.5)
+    state, _ = with_feedback_passes(trained(0).state_dict(), model)
+    model.load_state_dict(state)
+    with torch.no_grad():
+        model.feedback[0].embed[2].weight.normal_()  # the pass now reads the poses it is fed
+    plain = tiny(1)
+    plain.load_state_dict(model.state_dict())
+    batch = make_batch([3, 4, 5, 2])
+    with torch.no_grad():
+        assert torch.equal(model.eval()(batch), plain.eval()(batch))
+        torch.manual_seed(0)
+        shrunk = model.train()(batch)
+        torch.manual_seed(0)
+        assert not torch.allclose(shrunk, plain.train()(batch), atol=1e-4)
+    with pytest.raises(ValueError, match="feedback_shrink needs feedback_passes >= 1"):
+        tiny(0, feedback_shrink=0.3)
+    with pytest.raises(ValueError, match=r"feedback_shrink must be in \[0, 1\), got 1.0"):
+        tiny(1, feedback_shrink=1.0)

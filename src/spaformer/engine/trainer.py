@@ -189,7 +189,8 @@ def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: 
 
     The checkpoint's model config is read with the defaults of today's config class (a config
     entry added since it was saved has its default). Raises CheckpointError when the checkpoint's
-    model or any of its config entries differs; with ``grow_layers`` the checkpoint may have fewer
+    model or any of its config entries differs (but those the config class lists as
+    ``training_only``, which change no weight); with ``grow_layers`` the checkpoint may have fewer
     ``num_layers`` (the run's model adds layers that start as identities:
     :func:`spaformer.models.growth.deepened_state`), with ``grow_feedback`` fewer
     ``feedback_passes`` (new passes start as copies that change nothing:
@@ -211,8 +212,10 @@ def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: 
     deeper = grow_layers and fewer
     fewer_passes = _fewer(have["config"], want["config"], "feedback_passes")
     more_passes = grow_feedback and fewer_passes
+    free = set(getattr(model_config, "training_only", ()))  # change no weight
     differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
-              if have["config"].get(k) != want["config"].get(k) and not (deeper and k == "num_layers")
+              if have["config"].get(k) != want["config"].get(k) and k not in free
+              and not (deeper and k == "num_layers")
               and not (more_passes and k == "feedback_passes")]
     if differ:
         if grow_layers or grow_feedback:

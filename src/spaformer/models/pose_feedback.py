@@ -14,6 +14,13 @@ canonical box turned into the assembled frame, ``|R| e`` (3), where ``e`` is hal
 (max - min) of the part's model points along each canonical axis: a box of half-extents ``e``
 turned by ``R`` has the axis-aligned half-extents ``|R| e`` (absolute values elementwise).
 
+A pass only learns to correct the errors it is shown, and on the training shapes the generator's
+are small; on real parts the layouts come out drawn together (docs/results/real-furniture/).
+With ``feedback_shrink`` s > 0, in training only, half of the shapes have the translations fed to
+each pass pulled towards their mean by a factor drawn from [1 - s, 1]
+(:func:`shrink_toward_centroid`), so the pass learns to spread a layout that is too tight, and,
+from the other half, to leave one alone.
+
 A pass starts as a copy of the generator it follows, and its embedding's last layer starts at
 zero, so a model grown by feedback passes from trained weights (:func:`with_feedback_passes`,
 ``train.grow_feedback``) first predicts exactly what the trained model did.
@@ -45,6 +52,23 @@ def feedback_features(poses: Tensor, half_extents: Tensor) -> Tensor:
     rot = quat_to_matrix(poses[..., 3:])
     box = (rot.abs() @ half_extents.unsqueeze(-1)).squeeze(-1)
     return torch.cat([poses[..., :3], rot.flatten(-2), box], dim=-1)
+
+
+def shrink_toward_centroid(poses: Tensor, valid: Tensor, factors: Tensor) -> Tensor:
+    """Each shape's translations moved towards their mean by its factor: ``c + f (t - c)``, with
+    ``c`` the mean translation of the shape's valid parts. poses (B, P, 7), valid (B, P) bool,
+    factors (B,) -> (B, P, 7); rotations and padded rows unchanged."""
+    weight = valid.unsqueeze(-1).to(poses.dtype)
+    centre = (poses[..., :3] * weight).sum(1, keepdim=True) / weight.sum(1, keepdim=True).clamp(min=1)
+    moved = centre + factors.view(-1, 1, 1).to(poses.dtype) * (poses[..., :3] - centre)
+    return torch.cat([torch.where(valid.unsqueeze(-1), moved, poses[..., :3]), poses[..., 3:]], dim=-1)
+
+
+def random_shrink_factors(shapes: int, max_shrink: float, device: torch.device) -> Tensor:
+    """(shapes,) factors for :func:`shrink_toward_centroid`: 1 for half of the shapes (drawn at
+    random), uniform in [1 - max_shrink, 1] for the others."""
+    drawn = 1 - max_shrink * torch.rand(shapes, device=device)
+    return torch.where(torch.rand(shapes, device=device) < 0.5, torch.ones_like(drawn), drawn)
 
 
 class FeedbackPass(nn.Module):
@@ -109,4 +133,4 @@ def with_feedback_passes(trained: dict[str, Tensor], model: nn.Module) -> tuple[
 
 
 __all__ = ["FEEDBACK_FEATURES", "FeedbackPass", "feedback_features", "feedback_pass_count",
-           "part_half_extents", "with_feedback_passes"]
+           "part_half_extents", "random_shrink_factors", "shrink_toward_centroid", "with_feedback_passes"]

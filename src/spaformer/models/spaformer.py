@@ -21,6 +21,7 @@ assembly order, the result is (T, 7) poses ``[t, q]`` in the normalised assemble
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import Tensor, nn
@@ -28,7 +29,12 @@ from torch import Tensor, nn
 from spaformer.data.batch import AssemblyBatch, pad_packed
 from spaformer.models.encodings import one_hot_encoding
 from spaformer.models.pointnet import PointNetEncoder
-from spaformer.models.pose_feedback import FeedbackPass, part_half_extents
+from spaformer.models.pose_feedback import (
+    FeedbackPass,
+    part_half_extents,
+    random_shrink_factors,
+    shrink_toward_centroid,
+)
 from spaformer.models.pose_head import PoseHead
 from spaformer.models.registry import register_model
 from spaformer.models.transformer import TransformerConfig, TransformerEncoder, padding_mask
@@ -39,7 +45,11 @@ GENERATORS = ("parallel", "autoregressive")
 @dataclass(frozen=True)
 class SPAFormerConfig:
     """Sizes and switches of SPAFormer. The paper: d_model 512, 6 layers; the published code 256.
-    feedback_passes: pose feedback passes after the parallel generator (0: none, the paper's model)."""
+    feedback_passes: pose feedback passes after the parallel generator (0: none, the paper's model).
+    feedback_shrink: in training only, half of the shapes have the translations fed to each
+    feedback pass drawn together by up to this fraction (0: never; see
+    :mod:`spaformer.models.pose_feedback`); it changes no weight, so trained weights may be
+    trained on with another value (``training_only``)."""
 
     max_parts: int = 20
     pointnet_widths: tuple[int, ...] = (64, 128, 256)
@@ -55,6 +65,9 @@ class SPAFormerConfig:
     relation_encoding: bool = True
     generator: str = "parallel"
     feedback_passes: int = 0
+    feedback_shrink: float = 0.0
+    # entries that change how the model trains but no weight: train.init_from may differ in them
+    training_only: ClassVar[tuple[str, ...]] = ("feedback_shrink",)
 
     def __post_init__(self) -> None:
         if self.generator not in GENERATORS:
@@ -67,6 +80,10 @@ class SPAFormerConfig:
         if self.feedback_passes and self.generator != "parallel":
             raise ValueError("feedback_passes needs the parallel generator (the autoregressive one feeds "
                              "each step the pose before it already)")
+        if not 0 <= self.feedback_shrink < 1:
+            raise ValueError(f"feedback_shrink must be in [0, 1), got {self.feedback_shrink!r}")
+        if self.feedback_shrink and not self.feedback_passes:
+            raise ValueError("feedback_shrink needs feedback_passes >= 1 (it perturbs what they are fed)")
         if self.d_model % 2:
             raise ValueError(f"d_model must be even (the autoregressive inputs are d/2 + d/2), got {self.d_model}")
         object.__setattr__(self, "pointnet_widths", tuple(int(w) for w in self.pointnet_widths))
@@ -145,7 +162,11 @@ class SPAFormer(nn.Module):
             if len(self.feedback):
                 extents, _ = pad_packed(part_half_extents(batch.input_points), batch.part_offsets)
                 for feedback_pass in self.feedback:
-                    out = feedback_pass(tokens, out, extents, positions, allowed)
+                    fed = out
+                    if self.training and self.cfg.feedback_shrink:
+                        factors = random_shrink_factors(out.shape[0], self.cfg.feedback_shrink, out.device)
+                        fed = shrink_toward_centroid(out, mask, factors)
+                    out = feedback_pass(tokens, fed, extents, positions, allowed)
             return out[mask]
         gt, _ = pad_packed(batch.poses, batch.part_offsets)
         return self._decode_steps(tokens, mask, gt)[mask]
