@@ -208,37 +208,27 @@ def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: 
     have["config"] = json.loads(json.dumps(ckpt.model_meta(have["name"], make_model_config(have["name"],
                                                                                            have["config"]))))["config"]
     keys = sorted(set(want["config"]) | set(have["config"]))
-    fewer = _fewer_layers(have["config"], want["config"])
-    deeper = grow_layers and fewer
-    fewer_passes = _fewer(have["config"], want["config"], "feedback_passes")
-    more_passes = grow_feedback and fewer_passes
+    allowed = {"grow_layers": grow_layers, "grow_feedback": grow_feedback}
+    fewer = [key for key, _, _ in _GROWABLE if _fewer(have["config"], want["config"], key)]
+    grown = [key for key, option, _ in _GROWABLE if key in fewer and allowed[option]]
     free = set(getattr(model_config, "training_only", ()))  # change no weight
     differ = [f"{k}: {have['config'].get(k)!r} there, {want['config'].get(k)!r} here" for k in keys
-              if have["config"].get(k) != want["config"].get(k) and k not in free
-              and not (deeper and k == "num_layers")
-              and not (more_passes and k == "feedback_passes")]
+              if have["config"].get(k) != want["config"].get(k) and k not in free and k not in grown]
     if differ:
-        if grow_layers or grow_feedback:
-            lets = [f"fewer {k}" for k, on in (("num_layers", grow_layers), ("feedback_passes", grow_feedback)) if on]
-            hint = f" (train.grow_{'layers' if grow_layers else 'feedback'} lets the checkpoint have " \
-                   + " and ".join(lets) + ", nothing else)"
-        elif fewer:
-            hint = " (train.grow_layers=true adds the missing layers as identities)"
-        elif fewer_passes:
-            hint = " (train.grow_feedback=true adds the missing feedback passes as copies that change nothing)"
+        on = [(key, option) for key, option, _ in _GROWABLE if allowed[option]]
+        if on:
+            hint = (f" ({' and '.join(f'train.{option}' for _, option in on)} {'lets' if len(on) == 1 else 'let'} "
+                    f"the checkpoint have {' and '.join(f'fewer {key}' for key, _ in on)}, nothing else)")
         else:
-            hint = ""
+            hint = next((f" (train.{option}=true {does})" for key, option, does in _GROWABLE if key in fewer), "")
         raise ckpt.CheckpointError(f"train.init_from {spec}: its model config differs from this run's ("
                                    + "; ".join(differ) + ")" + hint)
-    if deeper and want["config"].get("norm_first") is False:
+    if "num_layers" in grown and want["config"].get("norm_first") is False:
         raise ckpt.CheckpointError(f"train.init_from {spec}: train.grow_layers needs a pre-norm model "
                                    f"(model.norm_first: true): post-norm layers cannot start as identities")
     source = {"checkpoint": shipped_label(loaded.path) or str(spec), "step": loaded.meta.get("step"),
               "data": (loaded.meta.get("data") or {}).get("hash")}
-    if deeper:
-        source["num_layers"] = have["config"]["num_layers"]
-    if more_passes:
-        source["feedback_passes"] = have["config"]["feedback_passes"]
+    source |= {key: have["config"][key] for key in grown}
     if init_from_record(loaded.meta) is not None:  # they were trained on from others in turn
         source["init_from"] = init_from_record(loaded.meta)
     return loaded.state_dict, source
@@ -277,15 +267,16 @@ def parameter_groups(model: nn.Module, lr: float, grown_lr_factor: float,
     return groups
 
 
+# The model config entries that train.init_from may have fewer of when the run's grow option is on:
+# (entry, option, what the option then does).
+_GROWABLE = (("num_layers", "grow_layers", "adds the missing layers as identities"),
+             ("feedback_passes", "grow_feedback", "adds the missing feedback passes as copies that change nothing"))
+
+
 def _fewer(have: dict[str, Any], want: dict[str, Any], key: str) -> bool:
     """Whether a checkpoint's model config ``have`` has a smaller integer ``key`` than ``want``."""
     a, b = have.get(key), want.get(key)
     return isinstance(a, int) and isinstance(b, int) and a < b
-
-
-def _fewer_layers(have: dict[str, Any], want: dict[str, Any]) -> bool:
-    """Whether a checkpoint's model config ``have`` has fewer transformer layers than ``want``."""
-    return _fewer(have, want, "num_layers")
 
 
 def _subset(ds: AssemblyDataset, limit: int | None) -> torch.utils.data.Dataset:
@@ -380,19 +371,18 @@ class Trainer:
         torch.manual_seed(cfg.train.seed)
         model = build_model(cfg.model_name(), model_cfg).to(device)
         if init_weights is not None:
-            grown: dict[str, tuple[int, int]] = {}
+            growth: list[str] = []  # what the grow options added, for the log
             if "num_layers" in init_source:
-                init_weights, grown = deepened_state(init_weights, model)
+                init_weights, deepened = deepened_state(init_weights, model)
+                growth += [f"{path}: {a} trained layers + {b - a} identity layers" for path, (a, b) in deepened.items()]
             if "feedback_passes" in init_source:
                 init_weights, had = with_feedback_passes(init_weights, model)
-                grown["feedback"] = (had, model_cfg.feedback_passes)
+                added = model_cfg.feedback_passes - had
+                growth.append(f"{had} trained feedback passes + {added} that change nothing yet")
             model.load_state_dict(init_weights)
             if ctx.is_main:
-                deeper = "".join(f"; {path}: {a} trained layers + {b - a} identity layers" if path != "feedback"
-                                 else f"; {a} trained feedback passes + {b - a} that change nothing yet"
-                                 for path, (a, b) in grown.items())
                 self.log(f"starting from the weights of {init_source['checkpoint']} "
-                         f"(after {init_source['step']} updates{deeper})")
+                         f"(after {init_source['step']} updates{''.join(f'; {g}' for g in growth)})")
         last_dir = self.run_dir / "checkpoints" / "last"
         resumed = ckpt.load_checkpoint(last_dir) if self.resume else None
         if resumed is not None:  # the run's own record of what it started from (its grown parameters)

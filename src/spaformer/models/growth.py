@@ -27,11 +27,17 @@ from spaformer.models.transformer import EncoderLayer, TransformerEncoder
 IDENTITY_ZEROED = ("attn.out.weight", "attn.out.bias", "ffn.3.weight", "ffn.3.bias")
 
 
-def encoder_layer_count(state: dict[str, Tensor], prefix: str) -> int:
-    """Number of encoder layers ``prefix.layers.<i>.`` that the weights ``state`` hold."""
-    pattern = re.compile(re.escape(prefix) + r"\.layers\.(\d+)\.")
+def numbered_count(state: dict[str, Tensor], prefix: str) -> int:
+    """Number of numbered modules ``<prefix><i>.`` (a ModuleList's) that the weights ``state``
+    hold: the highest ``i`` + 1, 0 for none."""
+    pattern = re.compile(re.escape(prefix) + r"(\d+)\.")
     found = {int(m.group(1)) for key in state if (m := pattern.match(key))}
     return max(found) + 1 if found else 0
+
+
+def encoder_layer_count(state: dict[str, Tensor], prefix: str) -> int:
+    """Number of encoder layers ``prefix.layers.<i>.`` that the weights ``state`` hold."""
+    return numbered_count(state, f"{prefix}.layers.")
 
 
 def check_trained_fits(trained: dict[str, Tensor], own: dict[str, Tensor]) -> None:
@@ -85,4 +91,4 @@ def deepened_state(trained: dict[str, Tensor],
     return state, grown
 
 
-__all__ = ["IDENTITY_ZEROED", "check_trained_fits", "deepened_state", "encoder_layer_count"]
+__all__ = ["IDENTITY_ZEROED", "check_trained_fits", "deepened_state", "encoder_layer_count", "numbered_count"]

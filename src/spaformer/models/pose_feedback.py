@@ -28,13 +28,11 @@ zero, so a model grown by feedback passes from trained weights (:func:`with_feed
 
 from __future__ import annotations
 
-import re
-
 import torch
 from torch import Tensor, nn
 
 from spaformer.geometry.rotation import quat_to_matrix
-from spaformer.models.growth import check_trained_fits
+from spaformer.models.growth import check_trained_fits, numbered_count
 from spaformer.models.pose_head import PoseHead
 from spaformer.models.transformer import TransformerConfig, TransformerEncoder
 
@@ -90,13 +88,9 @@ class FeedbackPass(nn.Module):
         return self.head(self.encoder(x, positions, allowed))
 
 
-_PASS = re.compile(r"feedback\.(\d+)\.")
-
-
 def feedback_pass_count(state: dict[str, Tensor]) -> int:
     """Number of feedback passes ``feedback.<i>.`` that the weights ``state`` hold."""
-    found = {int(m.group(1)) for key in state if (m := _PASS.match(key))}
-    return max(found) + 1 if found else 0
+    return numbered_count(state, "feedback.")
 
 
 def with_feedback_passes(trained: dict[str, Tensor], model: nn.Module) -> tuple[dict[str, Tensor], int]:
