@@ -54,7 +54,7 @@ from torch import nn
 
 from spaformer.engine.config import OptimConfig, TrainConfig
 from spaformer.engine.speed import configure_step
-from spaformer.scoring.losses import assembly_loss
+from spaformer.scoring.losses import assembly_loss, hypothesis_loss
 
 MATCH_POINTS = 100  # the paper config's matching subset
 
@@ -156,7 +156,10 @@ def train_steps(size: str, batch_size: int, n_points: int, counts_pool: np.ndarr
         c0, t0 = time.process_time(), time.perf_counter()
         with autocast(dev, bf16):
             pred = model(batch)
-        loss = assembly_loss(pred.float(), batch, match_points=MATCH_POINTS, workers=searches)["total"]
+        if pred.ndim == 3:  # (T, K, 8): a model with pose hypotheses trains with their loss
+            loss = hypothesis_loss(pred, batch, match_points=MATCH_POINTS, workers=searches)["total"]
+        else:
+            loss = assembly_loss(pred.float(), batch, match_points=MATCH_POINTS, workers=searches)["total"]
         opt.zero_grad()
         loss.backward()
         if first_grad is None:

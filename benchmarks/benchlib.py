@@ -34,13 +34,15 @@ QUICK_RESULTS = RESULTS / "quick"  # --quick runs write here, never over the com
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OMP_WAIT_POLICY", "KMP_BLOCKTIME")  # recorded when set
 
 # The benchmarked model sizes: the CPU quickstart, the published code's size (d_model 256), the paper's,
-# and the general model without and with one pose feedback pass (model.feedback_passes).
+# and the general model without and with one pose feedback pass (model.feedback_passes) or four pose
+# hypotheses (model.hypotheses).
 MODEL_SIZES: dict[str, tuple[str, tuple[str, ...]]] = {
     "quickstart": ("quickstart", ()),
     "paper-d256": ("paper/base", ("model.d_model=256", "model.ffn_dim=1024")),
     "paper-d512": ("paper/base", ()),
     "general": ("general", ()),
     "general-feedback1": ("general", ("model.feedback_passes=1",)),
+    "general-hypotheses4": ("general", ("model.hypotheses=4",)),
 }
 
 

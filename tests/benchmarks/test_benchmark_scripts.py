@@ -40,7 +40,7 @@ def test_part_counts_of_the_synthetic_distribution_lie_in_its_range():
     assert len(counts) >= 40 and counts.min() >= 2 and counts.max() <= 20
 
 
-def test_the_general_sizes_differ_by_one_feedback_pass_only():
+def test_the_general_sizes_differ_by_one_feedback_pass_or_the_pose_hypotheses_only():
     from dataclasses import replace
 
     from benchlib import make_model, model_config
@@ -51,6 +51,8 @@ def test_the_general_sizes_differ_by_one_feedback_pass_only():
     extra = {n for n, _ in make_model("general-feedback1").named_parameters()} - \
         {n for n, _ in make_model("general").named_parameters()}
     assert extra and all(n.startswith("feedback.0.") for n in extra)
+    heads = model_config("general-hypotheses4")
+    assert heads.hypotheses == 4 and replace(heads, hypotheses=1) == plain
 
 
 def test_train_step_quick(tmp_path, tiny_dataset_dir):

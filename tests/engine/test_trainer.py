@@ -298,3 +298,32 @@ def test_grow_feedback_adds_pose_feedback_passes_to_trained_weights(tiny_dataset
                             "train.grow_feedback=true"), log=lambda s: None).fit()
     with pytest.raises(ConfigError, match="train.grow_feedback needs train.init_from"):
         tiny_config(tiny_dataset, tmp_path / "none", "train.grow_feedback=true").validate()
+
+
+def test_grow_hypotheses_trains_pose_hypotheses_from_trained_weights(tiny_dataset, tmp_path):
+    import torch
+
+    from spaformer.engine.checkpoint import CheckpointError, load_checkpoint, load_training_state
+    from spaformer.engine.config import ConfigError
+
+    first = Trainer(tiny_config(tiny_dataset, tmp_path / "first", "train.epochs=1"), log=lambda s: None).fit()
+    start = str(first.last_checkpoint)
+    with pytest.raises(CheckpointError, match=r"hypotheses: 1 there, 3 here\) \(train.grow_hypotheses=true adds"):
+        Trainer(tiny_config(tiny_dataset, tmp_path / "plain", "model.hypotheses=3", f"train.init_from={start}"),
+                log=lambda s: None).fit()
+    logs: list[str] = []
+    grown = Trainer(tiny_config(tiny_dataset, tmp_path / "grown", "train.epochs=1", "model.hypotheses=3",
+                                f"train.init_from={start}", "train.grow_hypotheses=true", "optim.grown_lr_factor=10"),
+                    log=logs.append).fit()
+    child = load_checkpoint(grown.last_checkpoint)
+    assert child.model_config["hypotheses"] == 3 and child.meta["init_from"]["hypotheses"] == 1
+    assert any("1 trained pose heads + 2 perturbed copies" in s for s in logs)
+    header, row = (r.split(",") for r in (tmp_path / "grown" / "metrics.csv").read_text().splitlines()[:2])
+    assert float(row[header.index("train_confidence")]) > 0  # the winner-takes-all loss, with its cross-entropy
+    # the new heads and the confidence head learn at 10 x optim.lr, in a second group
+    groups = load_training_state(grown.last_checkpoint)["optimizer"]["param_groups"]
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"])
+    assert len(groups[1]["params"]) == len([k for k in child.state_dict if k.startswith("hypotheses.")])
+    assert torch.is_tensor(child.state_dict["hypotheses.confidence.2.weight"])
+    with pytest.raises(ConfigError, match="train.grow_hypotheses needs train.init_from"):
+        tiny_config(tiny_dataset, tmp_path / "none", "train.grow_hypotheses=true").validate()

@@ -2,23 +2,16 @@ import pytest
 import torch
 
 from spaformer.models.growth import IDENTITY_ZEROED, deepened_state, encoder_layer_count
-from spaformer.models.spaformer import SPAFormer, SPAFormerConfig
+from spaformer.models.spaformer import SPAFormer
+from testkit.models import tiny_spaformer, trained_spaformer
 
 
 def tiny(num_layers: int, **kw) -> SPAFormer:
-    cfg = SPAFormerConfig(max_parts=8, pointnet_widths=(16, 32), feature_dim=32, d_model=32, num_layers=num_layers,
-                          num_heads=4, ffn_dim=64, dropout=0.0, **kw)
-    return SPAFormer(cfg).eval()
+    return tiny_spaformer(num_layers=num_layers, **kw)
 
 
 def trained(num_layers: int, seed: int = 1, **kw) -> SPAFormer:
-    """A model whose weights are far from any fresh initialisation (every tensor perturbed)."""
-    torch.manual_seed(seed)
-    model = tiny(num_layers, **kw)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    return model
+    return trained_spaformer(seed, num_layers=num_layers, **kw)
 
 
 def test_a_deepened_model_predicts_exactly_what_the_trained_one_did(make_batch):
@@ -60,8 +53,7 @@ def test_the_zeroed_projections_learn_from_the_first_update(make_batch):
 def test_what_cannot_be_grown_is_refused():
     with pytest.raises(ValueError, match="tensors this model lacks: encoder.layers.2"):
         deepened_state(trained(3).state_dict(), tiny(2))  # fewer layers than the weights
-    wider = SPAFormer(SPAFormerConfig(max_parts=8, pointnet_widths=(16, 32), feature_dim=32, d_model=32,
-                                      num_layers=2, num_heads=4, ffn_dim=128, dropout=0.0))
+    wider = tiny(2, ffn_dim=128)
     with pytest.raises(ValueError, match=r"encoder.layers.0.ffn.0.weight: shape \(64, 32\) in the trained"):
         deepened_state(trained(1).state_dict(), wider)
     with pytest.raises(ValueError, match="only pre-norm encoders can grow"):

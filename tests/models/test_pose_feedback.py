@@ -11,23 +11,16 @@ from spaformer.models.pose_feedback import (
     shrink_toward_centroid,
     with_feedback_passes,
 )
-from spaformer.models.spaformer import SPAFormer, SPAFormerConfig
+from spaformer.models.spaformer import SPAFormer
+from testkit.models import tiny_spaformer, trained_spaformer
 
 
 def tiny(feedback_passes: int = 0, **kw) -> SPAFormer:
-    cfg = SPAFormerConfig(max_parts=8, pointnet_widths=(16, 32), feature_dim=32, d_model=32, num_layers=1,
-                          num_heads=4, ffn_dim=64, dropout=0.0, feedback_passes=feedback_passes, **kw)
-    return SPAFormer(cfg).eval()
+    return tiny_spaformer(feedback_passes=feedback_passes, **kw)
 
 
-def trained(feedback_passes: int = 0, seed: int = 1) -> SPAFormer:
-    """A model whose weights are far from any fresh initialisation (every tensor perturbed)."""
-    torch.manual_seed(seed)
-    model = tiny(feedback_passes)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    return model
+def trained(feedback_passes: int = 0, seed: int = 1, **kw) -> SPAFormer:
+    return trained_spaformer(seed, feedback_passes=feedback_passes, **kw)
 
 
 def test_feedback_features_by_hand():

@@ -11,7 +11,7 @@ import torch
 from spaformer.data.batch import pad_packed
 from spaformer.geometry.chamfer import chamfer_dense
 from spaformer.geometry.rotation import apply_pose, quat_rotate
-from spaformer.scoring.losses import LossWeights, assembly_loss
+from spaformer.scoring.losses import LossWeights, assembly_loss, hypothesis_loss
 
 
 def _cube(hm, t=(0.0, 0.0, 0.0), shape_id="cube"):
@@ -154,3 +154,65 @@ def test_shape_term_equals_the_metric_shape_chamfer(hm):
     loss = assembly_loss(pred, b, matched=False)["shape"]
     metric = shape_chamfer(pred, b.poses, b.points, b.part_offsets).mean()
     assert loss.item() == pytest.approx(metric.item(), rel=1e-5)
+
+
+def _hypotheses(poses_per_hypothesis: list[torch.Tensor], part_logits: torch.Tensor | None = None) -> torch.Tensor:
+    """(T, K, 8) from K pose tensors (T, 7) and part logits (T, K) (zeros when None)."""
+    poses = torch.stack(poses_per_hypothesis, dim=1)
+    logits = part_logits if part_logits is not None else torch.zeros(poses.shape[:2])
+    return torch.cat([poses, logits[..., None]], dim=-1)
+
+
+def test_hypothesis_loss_by_hand(hm):
+    # Two cubes; shape a: hypothesis 0 is its GT, 1 is moved by (0.1, 0.2, 0); shape b the other way
+    # round. A moved cube scores translation 0.05 and shape 0.1 (test_translation_offset_by_hand),
+    # so the winners are 0 and 1, and each term is relax times its mean over the 4 (part,
+    # hypothesis) pairs: translation 0.1 * (0 + 0.05 + 0.05 + 0) / 4 = 0.0025, shape
+    # 0.1 * 0.2 / 4 = 0.005. Equal logits: the cross-entropy is log 2.
+    b = hm.batch_of(_cube(hm, shape_id="a"), _cube(hm, shape_id="b"))
+    gt = b.poses.clone()
+    moved = hm.poses_tensor([hm.pose((0.1, 0.2, 0.0))] * 2)
+    out = _hypotheses([torch.stack([gt[0], moved[1]]), torch.stack([moved[0], gt[1]])])
+    loss = hypothesis_loss(out, b, relax=0.1, confidence=0.5)
+    assert set(loss) == {"translation", "rotation", "shape", "confidence", "total"}
+    assert loss["translation"].item() == pytest.approx(0.0025, rel=1e-5)
+    assert loss["rotation"].item() == pytest.approx(0.0, abs=1e-12)
+    assert loss["shape"].item() == pytest.approx(0.005, rel=1e-5)
+    assert loss["confidence"].item() == pytest.approx(math.log(2), rel=1e-6)
+    assert loss["total"].item() == pytest.approx(0.0025 + 0.005 + 0.5 * math.log(2), rel=1e-5)
+    # logits (2, 0) on both shapes: right for a (winner 0), wrong for b (winner 1)
+    sure = _hypotheses([out[:, 0, :7], out[:, 1, :7]], torch.tensor([[2.0, 0.0], [2.0, 0.0]]))
+    ce = (math.log(1 + math.exp(-2)) + math.log(1 + math.exp(2))) / 2
+    assert hypothesis_loss(sure, b)["confidence"].item() == pytest.approx(ce, rel=1e-5)
+
+
+def test_hypothesis_loss_trains_the_loser_only_through_relax(hm):
+    b = hm.batch_of(_cube(hm))
+    moved = hm.poses_tensor([hm.pose((0.1, 0.2, 0.0))])
+    far = hm.poses_tensor([hm.pose((0.3, 0.0, 0.0))])
+    for relax in (0.0, 0.2):
+        out = _hypotheses([moved[0:1], far[0:1]]).requires_grad_(True)
+        hypothesis_loss(out, b, relax=relax)["total"].backward()
+        near_grad, far_grad = out.grad[0, 0, :3].norm(), out.grad[0, 1, :3].norm()
+        assert near_grad > 0
+        assert (far_grad == 0) if relax == 0 else (far_grad > 0)
+
+
+def test_one_hypothesis_without_relax_is_the_assembly_loss(hm):
+    s = hm.bench()
+    b = hm.batch_of(s)
+    pred = hm.swapped_legs(s).clone()
+    pred[:, :3] += torch.tensor([0.05, -0.02, 0.1])
+    plain = assembly_loss(pred, b)
+    one = hypothesis_loss(_hypotheses([pred]), b, relax=0.0)
+    for key in ("translation", "rotation", "shape", "total"):
+        assert one[key].item() == pytest.approx(plain[key].item(), rel=1e-6, abs=1e-12)
+    assert one["confidence"].item() == pytest.approx(0.0, abs=1e-7)
+
+
+def test_hypothesis_loss_rejects_bad_inputs(hm):
+    b = hm.batch_of(_cube(hm))
+    with pytest.raises(ValueError, match=r"out must have shape \(1, K, 8\)"):
+        hypothesis_loss(torch.zeros(1, 7), b)
+    with pytest.raises(ValueError, match=r"relax must be in \[0, 1\], got 1.5"):
+        hypothesis_loss(torch.zeros(1, 2, 8), b, relax=1.5)

@@ -23,17 +23,16 @@ a predictor. ``spaformer evaluate`` never turns anything.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import torch
 from script_args import checkpoint_parser
 from torch import Tensor
+from upright import turned
 
-from spaformer.data.batch import AssemblyBatch
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
 from spaformer.engine.inference import checkpoint_evaluation
-from spaformer.geometry.rotation import axis_angle_to_quat, turn_assembly
+from spaformer.geometry.rotation import axis_angle_to_quat
 from spaformer.scoring.metrics import aggregate
 
 QUARTER_TURNS = (0, 1, 2, 3)
@@ -44,37 +43,18 @@ def quarter_turn_about_vertical(quarters: int) -> Tensor:
     return axis_angle_to_quat(torch.tensor([0.0, 1.0, 0.0]), torch.tensor(math.pi / 2 * quarters))
 
 
-def turning(predict: Callable[[AssemblyBatch], Tensor], quarters: int,
-            cache: dict) -> Callable[[AssemblyBatch], Tensor]:
-    """``predict`` with every shape's whole assembly turned by ``quarters`` x 90 degrees about the
-    vertical through the mean of its predicted translations; the model runs once per batch
-    (``cache``, keyed by the batch's dataset indices) for all four turns."""
-    turn = quarter_turn_about_vertical(quarters)
-
-    def run(batch: AssemblyBatch) -> Tensor:
-        key = tuple(batch.indices.tolist())
-        if key not in cache:
-            cache[key] = predict(batch).detach().to("cpu", torch.float32)
-        pred = cache[key].clone()
-        for s in batch.shape_slices:
-            pred[s] = turn_assembly(pred[s], turn, pred[s, :3].mean(0))
-        return pred
-
-    return run
-
-
 def main() -> None:
     ap = checkpoint_parser(__doc__)
     args = ap.parse_args()
     setup = checkpoint_evaluation(args.checkpoint, args.order)
     store = open_dataset(args.dataset)
     cache: dict = {}
-    runs = [evaluate_dataset(turning(setup.predict, k, cache), store, args.split, setup.order, progress=False,
-                             inputs=setup.inputs).records for k in QUARTER_TURNS]
+    runs = [evaluate_dataset(turned(setup.predict, quarter_turn_about_vertical(k), cache), store, args.split,
+                             setup.order, progress=False, inputs=setup.inputs).records for k in QUARTER_TURNS]
     nearest = [min(QUARTER_TURNS, key=lambda k: runs[k][i].scd) for i in range(len(runs[0]))]
     chosen = [runs[k][i] for i, k in enumerate(nearest)]
-    model, turned = aggregate(runs[0]), aggregate(chosen)
-    rows = {"model": model["overall"], "nearest quarter turn (by SCD)": turned["overall"]}
+    model, nearest_turn = aggregate(runs[0]), aggregate(chosen)
+    rows = {"model": model["overall"], "nearest quarter turn (by SCD)": nearest_turn["overall"]}
     print(f"{args.dataset} --split {args.split}, order {args.order}: {len(chosen)} shapes")
     print("\n| poses | PA % | CA % | SR % | SCD x1e3 |\n|---|---:|---:|---:|---:|")
     for name, s in rows.items():
@@ -82,7 +62,7 @@ def main() -> None:
     print("\nshapes nearest per turn: " + ", ".join(f"{90 * k} deg {nearest.count(k)}" for k in QUARTER_TURNS))
     cats = list(model["per_category"])
     print("\n| poses | " + " | ".join(cats) + " |\n|---|" + "---:|" * len(cats))
-    for name, summary in (("model", model), ("nearest quarter turn", turned)):
+    for name, summary in (("model", model), ("nearest quarter turn", nearest_turn)):
         print(f"| {name} | " + " | ".join(f"{summary['per_category'][c]['PA']:.1f}" for c in cats) + " |")
     moved = [(runs[0][i], chosen[i], k) for i, k in enumerate(nearest) if k]
     if moved:

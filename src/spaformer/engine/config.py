@@ -122,8 +122,10 @@ class DataConfig:
 class OptimConfig:
     """Adam with a step decay: ``lr * decay_factor ** (epoch // decay_every)`` (the paper: 1.5e-4,
     x0.8 every 80 epochs). grown_lr_factor: the learning rate of the fresh parameters that
-    ``train.grow_layers`` (the new layers) or ``train.grow_feedback`` (the new passes' feedback
-    embeddings; their encoders and heads are copies of trained ones) add to the
+    ``train.grow_layers`` (the new layers), ``train.grow_feedback`` (the new passes' feedback
+    embeddings; their encoders and heads are copies of trained ones) or ``train.grow_hypotheses``
+    (the confidence head and the new pose heads, copies that have to move away from the trained
+    one) add to the
     ``train.init_from`` weights is ``lr`` times this (1: the same rate; they start from nothing
     learned, the others from a trained model that a fine-tune's small ``lr`` should not shake)."""
 
@@ -151,15 +153,23 @@ class OptimConfig:
 
 @dataclass
 class LossConfig:
-    """Loss weights (the paper's lambda_t, lambda_r, lambda_s) and the matching point subset."""
+    """Loss weights (the paper's lambda_t, lambda_r, lambda_s) and the matching point subset.
+
+    For a model with ``model.hypotheses`` K > 1 (:func:`spaformer.scoring.losses.hypothesis_loss`):
+    hypothesis_relax: the share of each term taken from the mean over all K hypotheses instead of
+    each shape's best one; confidence: the weight of the confidence head's cross-entropy."""
 
     translation: float = 1.0
     rotation: float = 10.0
     shape: float = 1.0
     matching_points: int | None = 100
+    hypothesis_relax: float = 0.05
+    confidence: float = 0.1
 
     def validate(self) -> None:
-        for key in ("translation", "rotation", "shape"):
+        if not 0 <= self.hypothesis_relax <= 1:
+            raise ConfigError(f"loss.hypothesis_relax must be from 0 to 1, got {self.hypothesis_relax}")
+        for key in ("translation", "rotation", "shape", "confidence"):
             if getattr(self, key) < 0:
                 raise ConfigError(f"loss.{key} must be >= 0, got {getattr(self, key)}")
         if self.matching_points is not None and self.matching_points < 1:
@@ -191,6 +201,10 @@ class TrainConfig:
     than this run, its config otherwise the same: each new pass starts as a copy of the one
     before with a zero feedback embedding, so the model first predicts exactly what the
     checkpoint did (:mod:`spaformer.models.pose_feedback`).
+    grow_hypotheses: let ``init_from`` have fewer pose hypotheses (``model.hypotheses``) than this
+    run, its config otherwise the same: the new pose heads start as perturbed copies of the
+    trained one and the confidence head chooses the first, so the model first predicts exactly
+    what the checkpoint did (:mod:`spaformer.models.pose_hypotheses`).
     """
 
     epochs: int = 800
@@ -207,6 +221,7 @@ class TrainConfig:
     init_from: str | None = None
     grow_layers: bool = False
     grow_feedback: bool = False
+    grow_hypotheses: bool = False
     progress: bool = True
     out_dir: str = "runs/experiment"
     eval_batch_size: int = 64
@@ -240,6 +255,10 @@ class TrainConfig:
             raise ConfigError(f"train.grow_feedback must be true or false, got {self.grow_feedback!r}")
         if self.grow_feedback and self.init_from is None:
             raise ConfigError("train.grow_feedback needs train.init_from (the checkpoint with fewer feedback passes)")
+        if not isinstance(self.grow_hypotheses, bool):
+            raise ConfigError(f"train.grow_hypotheses must be true or false, got {self.grow_hypotheses!r}")
+        if self.grow_hypotheses and self.init_from is None:
+            raise ConfigError("train.grow_hypotheses needs train.init_from (the checkpoint with fewer pose hypotheses)")
 
 
 @dataclass

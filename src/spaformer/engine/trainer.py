@@ -62,9 +62,10 @@ from spaformer.engine.rundir import prepare_run_dir
 from spaformer.engine.speed import adam_options, configure_step
 from spaformer.models.growth import deepened_state
 from spaformer.models.pose_feedback import with_feedback_passes
+from spaformer.models.pose_hypotheses import with_hypotheses
 from spaformer.models.registry import build_model
 from spaformer.safety import DirLock
-from spaformer.scoring.losses import LossWeights, assembly_loss
+from spaformer.scoring.losses import LossWeights, assembly_loss, hypothesis_loss
 
 
 class RunExistsError(FileExistsError):
@@ -179,12 +180,14 @@ def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
 
 
 def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: bool = False,
-                    grow_feedback: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+                    grow_feedback: bool = False, grow_hypotheses: bool = False,
+                    ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights of ``train.init_from`` (a checkpoint, run directory or shipped name) for a run
     whose model is ``model_name`` with ``model_config``, and where they came from (``checkpoint``:
     the shipped name or the directory given, ``step``: the updates they had, ``data``: their
     training data's content hash, ``num_layers``: theirs when the run has more (``grow_layers``),
-    ``feedback_passes``: theirs when the run has more (``grow_feedback``), and ``init_from``: their
+    ``feedback_passes``: theirs when the run has more (``grow_feedback``), ``hypotheses``: theirs
+    when the run has more (``grow_hypotheses``), and ``init_from``: their
     own record when they were trained on from other weights in turn).
 
     The checkpoint's model config is read with the defaults of today's config class (a config
@@ -194,7 +197,9 @@ def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: 
     ``num_layers`` (the run's model adds layers that start as identities:
     :func:`spaformer.models.growth.deepened_state`), with ``grow_feedback`` fewer
     ``feedback_passes`` (new passes start as copies that change nothing:
-    :func:`spaformer.models.pose_feedback.with_feedback_passes`), never more.
+    :func:`spaformer.models.pose_feedback.with_feedback_passes`), with ``grow_hypotheses`` fewer
+    ``hypotheses`` (new pose heads start as copies the model does not choose yet:
+    :func:`spaformer.models.pose_hypotheses.with_hypotheses`), never more.
     """
     from spaformer.engine.weights import init_from_record, resolve_weights, shipped_label
     from spaformer.models.registry import make_model_config
@@ -208,7 +213,7 @@ def initial_weights(spec: str, model_name: str, model_config: Any, grow_layers: 
     have["config"] = json.loads(json.dumps(ckpt.model_meta(have["name"], make_model_config(have["name"],
                                                                                            have["config"]))))["config"]
     keys = sorted(set(want["config"]) | set(have["config"]))
-    allowed = {"grow_layers": grow_layers, "grow_feedback": grow_feedback}
+    allowed = {"grow_layers": grow_layers, "grow_feedback": grow_feedback, "grow_hypotheses": grow_hypotheses}
     fewer = [key for key, _, _ in _GROWABLE if _fewer(have["config"], want["config"], key)]
     grown = [key for key, option, _ in _GROWABLE if key in fewer and allowed[option]]
     free = set(getattr(model_config, "training_only", ()))  # change no weight
@@ -238,7 +243,10 @@ def grown_parameter_names(model: nn.Module, init_source: dict[str, Any] | None) 
     """Names of ``model``'s parameters that start from nothing learned, by its ``init_from``
     record: encoder layers past its ``num_layers`` (``train.grow_layers``) and the feedback
     embeddings of passes past its ``feedback_passes`` (``train.grow_feedback``; a new pass's
-    encoder and head are copies of trained ones). Empty without such a record."""
+    encoder and head are copies of trained ones) and the extra pose heads and the confidence head
+    of a model grown from one with fewer ``hypotheses`` (``train.grow_hypotheses``: the heads are
+    copies of the trained one, but have to move away from it to answer otherwise).
+    Empty without such a record."""
     from spaformer.models.transformer import TransformerEncoder
 
     if not init_source:
@@ -251,6 +259,8 @@ def grown_parameter_names(model: nn.Module, init_source: dict[str, Any] | None) 
     if "feedback_passes" in init_source:
         passes = len(getattr(model, "feedback", ()))
         prefixes += [f"feedback.{i}.embed." for i in range(int(init_source["feedback_passes"]), passes)]
+    if "hypotheses" in init_source:  # the confidence head, and the copied heads that must move to new answers
+        prefixes.append("hypotheses.")
     return {name for name, _ in model.named_parameters() if name.startswith(tuple(prefixes))} if prefixes else set()
 
 
@@ -270,7 +280,8 @@ def parameter_groups(model: nn.Module, lr: float, grown_lr_factor: float,
 # The model config entries that train.init_from may have fewer of when the run's grow option is on:
 # (entry, option, what the option then does).
 _GROWABLE = (("num_layers", "grow_layers", "adds the missing layers as identities"),
-             ("feedback_passes", "grow_feedback", "adds the missing feedback passes as copies that change nothing"))
+             ("feedback_passes", "grow_feedback", "adds the missing feedback passes as copies that change nothing"),
+             ("hypotheses", "grow_hypotheses", "adds the missing pose heads as copies not chosen yet"))
 
 
 def _fewer(have: dict[str, Any], want: dict[str, Any], key: str) -> bool:
@@ -364,7 +375,8 @@ class Trainer:
         model_cfg = cfg.model_config()
         # Bad starting weights fail before the run directory is made too.
         init_weights, init_source = (initial_weights(cfg.train.init_from, cfg.model_name(), model_cfg,
-                                                     cfg.train.grow_layers, cfg.train.grow_feedback)
+                                                     cfg.train.grow_layers, cfg.train.grow_feedback,
+                                                     cfg.train.grow_hypotheses)
                                      if cfg.train.init_from and not self.resume else (None, None))
         order_model = self._order_model(log=ctx.is_main)
         self._prepare_run_dir(ctx, store)
@@ -379,6 +391,9 @@ class Trainer:
                 init_weights, had = with_feedback_passes(init_weights, model)
                 added = model_cfg.feedback_passes - had
                 growth.append(f"{had} trained feedback passes + {added} that change nothing yet")
+            if "hypotheses" in init_source:
+                init_weights, had = with_hypotheses(init_weights, model, cfg.train.seed)
+                growth.append(f"{had} trained pose heads + {model_cfg.hypotheses - had} perturbed copies")
             model.load_state_dict(init_weights)
             if ctx.is_main:
                 self.log(f"starting from the weights of {init_source['checkpoint']} "
@@ -391,6 +406,7 @@ class Trainer:
                                      lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay, **adam_options(device))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, cfg.optim.decay_every, cfg.optim.decay_factor)
         weights = LossWeights(cfg.loss.translation, cfg.loss.rotation, cfg.loss.shape)
+        hypotheses = int(getattr(model_cfg, "hypotheses", 1))
         matched = bool(getattr(model, "matching_in_loss", True))
         # A model with its own objective (e.g. the order predictor) defines training_loss(pred, batch)
         # -> {"total": ...}, and validation_summary(batches) with the metric named selection_metric.
@@ -457,9 +473,14 @@ class Trainer:
                 with speed.autocast(device):
                     pred = net(batch)
                 guard.check_prediction(pred, epoch + 1, step + 1)  # NaN/inf poses: the weights diverged
-                losses = (model_loss(pred, batch) if model_loss is not None else
-                          assembly_loss(pred.float(), batch, weights, matched=matched,
-                                        match_points=cfg.loss.matching_points, workers=speed.search_threads))
+                if model_loss is not None:
+                    losses = model_loss(pred, batch)
+                elif hypotheses > 1:  # (T, K, 8): every pose hypothesis and its confidence
+                    losses = hypothesis_loss(pred, batch, weights, cfg.loss.hypothesis_relax, cfg.loss.confidence,
+                                             match_points=cfg.loss.matching_points, workers=speed.search_threads)
+                else:
+                    losses = assembly_loss(pred.float(), batch, weights, matched=matched,
+                                           match_points=cfg.loss.matching_points, workers=speed.search_threads)
                 total = losses["total"]
                 guard.check_step(total, epoch + 1, step + 1)  # NaN/inf: stop (spaformer.engine.divergence)
                 optimizer.zero_grad(set_to_none=True)

@@ -140,8 +140,9 @@ class ModelCard:
         """A few lines for ``spaformer weights``: name, model, data, updates, metrics, note."""
         cfg = self.model_config
         size = ", ".join(f"{k} {cfg[k]}" for k in ("generator", "d_model", "num_layers", "max_parts") if k in cfg)
-        if cfg.get("feedback_passes"):
-            size += f", feedback_passes {cfg['feedback_passes']}"
+        for key in ("feedback_passes", "hypotheses"):
+            if (cfg.get(key) or 0) > (key == "hypotheses"):
+                size += f", {key} {cfg[key]}"
         data = self.data
         synth = data.get("synth_config") or {}
         parts = []

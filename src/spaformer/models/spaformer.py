@@ -6,7 +6,8 @@ rotary embedding inside every attention layer) -> one of two generators -> a sha
 
 - **parallel**: an L-layer transformer encoder over the part tokens, poses of all parts at once;
   optionally followed by ``feedback_passes`` passes that see the poses of the pass before and
-  place every part again (:mod:`spaformer.models.pose_feedback`).
+  place every part again (:mod:`spaformer.models.pose_feedback`), or ending in ``hypotheses``
+  pose heads of which the most confident answers (:mod:`spaformer.models.pose_hypotheses`).
 - **autoregressive** (the paper's eq. 4): the sequence is ``[prompt | steps]``. The prompt holds all
   part tokens (bidirectional among themselves: the global context of the object). Step k's input is
   ``phi1(z_{k-1}) ⊕ phi2(v_k)`` (d/2 each), where ``z_{k-1}`` embeds the pose of the previous step
@@ -36,6 +37,7 @@ from spaformer.models.pose_feedback import (
     shrink_toward_centroid,
 )
 from spaformer.models.pose_head import PoseHead
+from spaformer.models.pose_hypotheses import PoseHypotheses, chosen_poses
 from spaformer.models.registry import register_model
 from spaformer.models.transformer import TransformerConfig, TransformerEncoder, padding_mask
 
@@ -49,7 +51,10 @@ class SPAFormerConfig:
     feedback_shrink: in training only, half of the shapes have the translations fed to each
     feedback pass drawn together by up to this fraction (0: never; see
     :mod:`spaformer.models.pose_feedback`); it changes no weight, so trained weights may be
-    trained on with another value (``training_only``)."""
+    trained on with another value (``training_only``).
+    hypotheses: pose heads of the parallel generator (1: one, the paper's model); with K > 1 the
+    model outputs the poses of its most confident head and, in training, all K with their
+    confidence logits, (T, K, 8) (:mod:`spaformer.models.pose_hypotheses`)."""
 
     max_parts: int = 20
     pointnet_widths: tuple[int, ...] = (64, 128, 256)
@@ -66,6 +71,7 @@ class SPAFormerConfig:
     generator: str = "parallel"
     feedback_passes: int = 0
     feedback_shrink: float = 0.0
+    hypotheses: int = 1
     # entries that change how the model trains but no weight: train.init_from may differ in them
     training_only: ClassVar[tuple[str, ...]] = ("feedback_shrink",)
 
@@ -84,6 +90,14 @@ class SPAFormerConfig:
             raise ValueError(f"feedback_shrink must be in [0, 1), got {self.feedback_shrink!r}")
         if self.feedback_shrink and not self.feedback_passes:
             raise ValueError("feedback_shrink needs feedback_passes >= 1 (it perturbs what they are fed)")
+        if isinstance(self.hypotheses, bool) or not isinstance(self.hypotheses, int) or self.hypotheses < 1:
+            raise ValueError(f"hypotheses must be an integer >= 1, got {self.hypotheses!r}")
+        if self.hypotheses > 1 and self.generator != "parallel":
+            raise ValueError("hypotheses > 1 needs the parallel generator (the autoregressive one decodes "
+                             "one sequence of poses)")
+        if self.hypotheses > 1 and self.feedback_passes:
+            raise ValueError("hypotheses > 1 and feedback_passes cannot be combined (which hypothesis would "
+                             "a pass be fed?)")
         if self.d_model % 2:
             raise ValueError(f"d_model must be even (the autoregressive inputs are d/2 + d/2), got {self.d_model}")
         object.__setattr__(self, "pointnet_widths", tuple(int(w) for w in self.pointnet_widths))
@@ -116,7 +130,8 @@ class PartTokenizer(nn.Module):
 @register_model("spaformer", SPAFormerConfig)
 class SPAFormer(nn.Module):
     """See the module docstring. ``forward(batch)`` -> (T, 7) (teacher forcing for the
-    autoregressive generator); ``predict(batch)`` -> (T, 7) (sequential decoding)."""
+    autoregressive generator; in training with ``hypotheses`` K > 1: (T, K, 8), every hypothesis
+    and its confidence logit); ``predict(batch)`` -> (T, 7) (sequential decoding)."""
 
     def __init__(self, cfg: SPAFormerConfig):
         super().__init__()
@@ -125,6 +140,8 @@ class SPAFormer(nn.Module):
         self.encoder = TransformerEncoder(cfg.transformer())
         self.head = PoseHead(cfg.d_model)
         self.feedback = nn.ModuleList(FeedbackPass(cfg.transformer()) for _ in range(cfg.feedback_passes))
+        if cfg.hypotheses > 1:
+            self.hypotheses = PoseHypotheses(cfg.d_model, cfg.hypotheses)
         if cfg.generator == "autoregressive":
             half = cfg.d_model // 2
             self.pose_embed = nn.Sequential(nn.Linear(7, cfg.d_model), nn.ReLU(inplace=True),
@@ -152,13 +169,21 @@ class SPAFormer(nn.Module):
         if most > self.cfg.max_parts:
             raise ValueError(f"a shape has {most} parts; this model handles at most {self.cfg.max_parts}")
 
-    def forward(self, batch: AssemblyBatch) -> Tensor:
+    def forward(self, batch: AssemblyBatch, all_hypotheses: bool = False) -> Tensor:
+        """(T, 7) poses; with ``hypotheses`` K > 1, in training or with ``all_hypotheses``, (T, K, 8):
+        every hypothesis's poses and its part confidence logit (the answer is the most confident)."""
+        if all_hypotheses and self.cfg.hypotheses < 2:
+            raise ValueError("all_hypotheses needs a model with hypotheses > 1")
         self._check_parts(batch)
         tokens, mask = pad_packed(self.tokenizer(batch), batch.part_offsets)
         if self.cfg.generator == "parallel":
             positions = torch.arange(tokens.shape[1], device=tokens.device).expand(tokens.shape[0], -1)
             allowed = padding_mask(mask)
-            out = self.head(self.encoder(tokens, positions, allowed))
+            features = self.encoder(tokens, positions, allowed)
+            out = self.head(features)
+            if self.cfg.hypotheses > 1:
+                every = self.hypotheses(features, out)  # (B, P, K, 8)
+                return every[mask] if self.training or all_hypotheses else chosen_poses(every, mask)[mask]
             if len(self.feedback):
                 extents, _ = pad_packed(part_half_extents(batch.input_points), batch.part_offsets)
                 for feedback_pass in self.feedback:
