@@ -1,5 +1,4 @@
-"""Can a network tell which way is up from an assembled shape, and does turning a model's tipped
-assemblies upright by its word help?
+"""An up classifier for whole assembled shapes: can it find up, and does it mend tipped assemblies?
 
     python docs/results/real-furniture/upright_check.py train OUT.pt [--steps 3000] [--threads 2]
     python docs/results/real-furniture/upright_check.py apply OUT.pt CHECKPOINT DATASET:SPLIT ...
