@@ -43,15 +43,26 @@ def keeps_vertical(q: Tensor) -> bool:
     return bool(quat_to_matrix(q)[UP, UP] > 0.5)
 
 
-def turned(predict: Callable[[AssemblyBatch], Tensor], q: Tensor, cache: dict) -> Callable[[AssemblyBatch], Tensor]:
-    """``predict`` with every shape's whole assembly turned by ``q`` (4,) about the mean of its
-    predicted translations; the model runs once per batch (``cache``) for all turns."""
+def once_per_batch(predict: Callable[[AssemblyBatch], Tensor], cache: dict) -> Callable[[AssemblyBatch], Tensor]:
+    """``predict`` run once per batch (``cache``, keyed by the batch's dataset indices, may be shared
+    by several wrappers); every call returns a float32 CPU copy of the cached poses to change."""
 
     def run(batch: AssemblyBatch) -> Tensor:
         key = tuple(batch.indices.tolist())
         if key not in cache:
             cache[key] = predict(batch).detach().to("cpu", torch.float32)
-        pred = cache[key].clone()
+        return cache[key].clone()
+
+    return run
+
+
+def turned(predict: Callable[[AssemblyBatch], Tensor], q: Tensor, cache: dict) -> Callable[[AssemblyBatch], Tensor]:
+    """``predict`` with every shape's whole assembly turned by ``q`` (4,) about the mean of its
+    predicted translations; the model runs once per batch (``cache``) for all turns."""
+    predict_once = once_per_batch(predict, cache)
+
+    def run(batch: AssemblyBatch) -> Tensor:
+        pred = predict_once(batch)
         for s in batch.shape_slices:
             pred[s] = turn_assembly(pred[s], q, pred[s, :3].mean(0))
         return pred

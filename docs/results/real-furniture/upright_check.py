@@ -33,6 +33,7 @@ import time
 import numpy as np
 import torch
 from torch import Tensor, nn
+from upright import once_per_batch
 
 from spaformer.data.store import open_dataset
 from spaformer.engine.evaluator import evaluate_dataset
@@ -146,7 +147,7 @@ def per_category(right: Tensor, categories: list[str]) -> str:
 
 def load_classifier(path: str) -> UpClassifier:
     model = UpClassifier()
-    model.load_state_dict(torch.load(path))
+    model.load_state_dict(torch.load(path, weights_only=True))
     return model.eval()
 
 
@@ -166,15 +167,20 @@ def upright_turn(axis: int) -> Tensor:
     return quat_canonical(matrix_to_quat(best[None]))[0]
 
 
-def set_upright(predict, model: UpClassifier, threshold: float, turned_ids: list[str]):
-    """``predict`` with each shape whose up the classifier puts off +y (probability > threshold) turned upright."""
+def set_upright(predict, model: UpClassifier, threshold: float, turned_ids: list[str], up_probabilities: dict):
+    """``predict`` (it returns a copy to change: :func:`upright.once_per_batch`) with each shape whose
+    up the classifier puts off +y (probability > threshold) turned upright; the classifier's (6,)
+    probabilities are kept per shape id in ``up_probabilities`` for the other thresholds."""
 
     def run(batch):
-        pred = predict(batch).detach().to("cpu", torch.float32).clone()
+        pred = predict(batch)
         rng = np.random.default_rng(0)
         for shape_id, s in zip(batch.shape_ids, batch.shape_slices, strict=True):
-            with torch.no_grad():
-                p = model(assembled_cloud(batch.input_points[s].cpu(), pred[s], rng)[None]).softmax(1)[0]
+            if shape_id not in up_probabilities:
+                with torch.no_grad():
+                    cloud = assembled_cloud(batch.input_points[s].cpu(), pred[s], rng)[None]
+                    up_probabilities[shape_id] = model(cloud).softmax(1)[0]
+            p = up_probabilities[shape_id]
             axis = int(p.argmax())
             if axis != UP and p[axis] > threshold:
                 turned_ids.append(shape_id)
@@ -192,12 +198,13 @@ def apply(args: argparse.Namespace) -> None:
     for spec in args.datasets:
         root, _, split = spec.partition(":")
         store = open_dataset(root)
-        as_is = evaluate_dataset(setup.predict, store, split, setup.order, progress=False, inputs=setup.inputs)
+        predict_once, up_probabilities = once_per_batch(setup.predict, {}), {}  # one model run for all rows
+        as_is = evaluate_dataset(predict_once, store, split, setup.order, progress=False, inputs=setup.inputs)
         row = [spec, f"{aggregate(as_is.records)['overall']['PA']:.2f}"]
         for threshold in THRESHOLDS:
             ids: list[str] = []
-            records = evaluate_dataset(set_upright(setup.predict, model, threshold, ids), store, split, setup.order,
-                                       progress=False, inputs=setup.inputs).records
+            records = evaluate_dataset(set_upright(predict_once, model, threshold, ids, up_probabilities), store,
+                                       split, setup.order, progress=False, inputs=setup.inputs).records
             row.append(f"{aggregate(records)['overall']['PA']:.2f} ({len(ids)})")
         print("| " + " | ".join(row) + " |", flush=True)
 

@@ -140,8 +140,8 @@ class ModelCard:
         """A few lines for ``spaformer weights``: name, model, data, updates, metrics, note."""
         cfg = self.model_config
         size = ", ".join(f"{k} {cfg[k]}" for k in ("generator", "d_model", "num_layers", "max_parts") if k in cfg)
-        for key in ("feedback_passes", "hypotheses"):
-            if (cfg.get(key) or 0) > (key == "hypotheses"):
+        for key, paper in (("feedback_passes", 0), ("hypotheses", 1)):  # named where not the paper's
+            if (cfg.get(key) or paper) > paper:
                 size += f", {key} {cfg[key]}"
         data = self.data
         synth = data.get("synth_config") or {}
